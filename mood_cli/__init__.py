@@ -1,0 +1,10 @@
+"""mood: model-based offline RL with causal normalizing flows (MOOD-CRL).
+
+The package is a set of small modules, one per concern, and a thin `mood` CLI
+(:mod:`mood_cli.cli`) whose subcommands call the pure stage functions in
+:mod:`mood_cli.stages`.
+"""
+
+__all__ = ["__version__"]
+
+__version__ = "0.1.0"

@@ -1,0 +1,75 @@
+"""REINFORCE (Williams 1992), readable top to bottom.
+
+Episodes are rolled out in parallel, ``batch_episodes`` at a time. The discounted
+return-to-go ``G_t = sum_k gamma^k r_{t+k}`` is standardised over all steps of the
+batch (the baseline: an episode that lasted longer than its batch-mates gets positive
+advantages), and the policy takes one Adam step on
+``-mean_t log pi(a_t | s_t) A_t`` per ``episodes_per_update`` episodes. With the
+default of 1 it keeps the classic one-update-per-episode schedule that the paper's
+learning rate (1e-4) belongs to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from ..policies import GaussianPolicy
+from ..rollouts import EpisodeBatch
+
+__all__ = ["ReinforceConfig", "Reinforce", "discounted_returns"]
+
+
+@dataclass
+class ReinforceConfig:
+    lr: float = 1e-4
+    gamma: float = 0.99
+    hidden: tuple[int, ...] = (64, 64)
+    batch_episodes: int = 16
+    episodes_per_update: int = 1
+    max_grad_norm: float = 10.0
+
+
+def discounted_returns(rewards: Tensor, mask: Tensor, gamma: float) -> Tensor:
+    """Return-to-go for padded (T, N) rewards; zero where ``mask`` is False."""
+    out = torch.zeros_like(rewards)
+    running = torch.zeros_like(rewards[0])
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        running = rewards[t] * mask[t] + gamma * running * mask[t]
+        out[t] = running
+    return out
+
+
+class Reinforce:
+    """Monte-Carlo policy gradient with a standardised-return baseline."""
+
+    name = "reinforce"
+
+    def __init__(self, policy: GaussianPolicy, config: ReinforceConfig) -> None:
+        self.policy, self.config = policy, config
+        self.opt = torch.optim.Adam(policy.parameters(), lr=config.lr)
+
+    def update(self, batch: EpisodeBatch) -> dict[str, float]:
+        cfg = self.config
+        self.policy.norm.update(batch.episode_major(batch.obs))
+        g = discounted_returns(batch.rewards, batch.mask, cfg.gamma)
+        valid = g[batch.mask]
+        adv_all = (g - valid.mean()) / (valid.std(unbiased=False) + 1e-8)
+        losses = []
+        for start in range(0, batch.n, cfg.episodes_per_update):
+            cols = slice(start, start + cfg.episodes_per_update)
+            mask = batch.mask[:, cols]
+            adv = adv_all[:, cols][mask]
+            logp = self.policy.log_prob(batch.obs[:, cols][mask], batch.raw_actions[:, cols][mask])
+            loss = -(logp * adv.detach()).mean()
+            self.opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+            self.opt.step()
+            losses.append(loss.item())
+        return {"loss": sum(losses) / len(losses)}
+
+    def state(self) -> dict:
+        return {"optimizer": self.opt.state_dict()}

@@ -1,0 +1,153 @@
+"""On-disk artifacts: atomic writes, content hashes, provenance and safe checkpoints.
+
+Every file `mood` writes goes through :func:`atomic_write`: it is written to a
+temporary file next to its target and renamed over it only once complete, so a
+crash or a bad input never leaves a partial file behind.
+
+Checkpoints are plain dictionaries of tensors, numbers, strings, lists and dicts,
+loaded with ``torch.load(weights_only=True)``: a crafted file cannot run code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import platform
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from . import __version__
+from .errors import MoodError
+
+__all__ = [
+    "FORMAT",
+    "atomic_write",
+    "sha256_file",
+    "versions",
+    "provenance",
+    "save_checkpoint",
+    "load_checkpoint",
+    "check_output_path",
+]
+
+FORMAT = "mood"
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path in the target's folder; rename it onto ``path`` on success.
+
+    On any exception the temporary file is removed and the target is untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def sha256_file(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes (the identity later stages check)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def versions() -> dict[str, str]:
+    """Versions of everything that can change a result."""
+    import gymnasium
+    import h5py
+    import mujoco
+    import numpy
+    import zuko
+
+    return {k: str(v) for k, v in {
+        "mood": __version__,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "zuko": zuko.__version__,
+        "gymnasium": gymnasium.__version__,
+        "mujoco": mujoco.__version__,
+        "numpy": numpy.__version__,
+        "h5py": h5py.__version__,
+    }.items()}
+
+
+def provenance(stage: str, config: dict[str, Any], inputs: dict[str, str | Path]) -> dict[str, Any]:
+    """What produced an artifact: the stage, its config, its inputs' hashes, the versions."""
+    return {
+        "stage": stage,
+        "config": json.loads(json.dumps(config, default=str)),
+        "inputs": {name: {"path": str(p), "sha256": sha256_file(p)} for name, p in inputs.items()},
+        "versions": versions(),
+    }
+
+
+def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> Path:
+    """Refuse an output path that is a folder or that would overwrite an input."""
+    path = Path(path)
+    if path.is_dir():
+        raise MoodError(f"output {path} is a folder: pass a file path with -o")
+    for p in inputs:
+        if Path(p).exists() and path.exists() and path.resolve() == Path(p).resolve():
+            raise MoodError(f"output {path} is also an input: choose another -o path")
+    return path
+
+
+def save_checkpoint(path: str | Path, kind: str, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` as a mood checkpoint of the given kind (flow, world, policy), atomically."""
+    _check_finite(payload, kind)
+    blob = {"format": FORMAT, "kind": kind, **payload}
+    with atomic_write(path) as tmp:
+        torch.save(blob, tmp)
+    return Path(path)
+
+
+def _check_finite(obj: Any, kind: str) -> None:
+    if isinstance(obj, torch.Tensor):
+        if obj.is_floating_point() and not torch.isfinite(obj).all():
+            raise MoodError(f"refusing to write a {kind} checkpoint with NaN or inf weights: "
+                            "training diverged; lower the learning rate or check the data for outliers")
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            _check_finite(v, kind)
+    elif isinstance(obj, list | tuple):
+        for v in obj:
+            _check_finite(v, kind)
+
+
+def load_checkpoint(path: str | Path, kind: str | tuple[str, ...]) -> dict[str, Any]:
+    """Load a mood checkpoint safely and check that it is of the expected kind."""
+    path = Path(path)
+    kinds = (kind,) if isinstance(kind, str) else kind
+    if not path.is_file():
+        raise MoodError(f"checkpoint {path} does not exist: pass the file written by the earlier stage")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure is a bad file
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()] or [type(exc).__name__]
+        why = next((ln for ln in lines if "Unsupported global" in ln), lines[0])
+        why = why.split(" was not an allowed global")[0].replace("WeightsUnpickler error: ", "")
+        raise MoodError(f"{path} is not a loadable mood checkpoint ({why[:100]}): it is corrupt, truncated, "
+                        "or holds objects other than weights; refusing to run code from it") from None
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise MoodError(f"{path} is not a mood checkpoint: pass a file written by `mood`")
+    if blob.get("kind") not in kinds:
+        want = " or ".join(kinds)
+        raise MoodError(f"{path} is a {blob.get('kind')} checkpoint but a {want} checkpoint is needed "
+                        f"here: pass the output of the matching stage")
+    return blob

@@ -1,0 +1,217 @@
+"""The ``mood`` command line: thin wrappers that parse options into a stage config and call it.
+
+Every stage is a pure function in :mod:`mood_cli.stages`; a :class:`MoodError` becomes one
+line on stderr and exit code 2 (bad input), with no traceback and no output file.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+
+from .errors import MoodError
+from .runs import console
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="MOOD-CRL: model-based offline RL with causal normalizing flows, in stages.")
+
+T = TypeVar("T")
+
+Seed = Annotated[int, typer.Option(help="Random seed; the same seed gives the same result on CPU.")]
+Device = Annotated[str, typer.Option(help="cpu, cuda or auto.")]
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
+Output = Annotated[Path, typer.Option("-o", "--output", help="Output file.")]
+
+
+def _run(fn: Callable[[], T]) -> T:
+    try:
+        return fn()
+    except MoodError as exc:
+        console.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True, soft_wrap=True)
+        raise typer.Exit(2) from None
+
+
+def _hidden(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise MoodError(f"layer sizes '{text}' must be comma-separated integers, e.g. 64,64,64") from None
+    if not sizes or min(sizes) < 1:
+        raise MoodError(f"layer sizes '{text}' must be positive")
+    return sizes
+
+
+@app.callback()
+def _main(threads: Annotated[int, typer.Option(help="Torch CPU threads (0 = torch's default). Give "
+                                                    "each of several parallel stages 1.")] = 0) -> None:
+    if threads > 0:
+        import torch
+        torch.set_num_threads(threads)
+
+
+@app.command()
+def collect(
+    env: Annotated[str, typer.Option(help="Gymnasium MuJoCo env id, e.g. InvertedPendulum-v5.")],
+    episodes: Annotated[int, typer.Option(help="Episodes the online REINFORCE collector plays.")] = 3000,
+    output: Output = Path("data.h5"),
+    seed: Seed = 0,
+    lr: Annotated[float, typer.Option(help="Collector learning rate (sets how fast data quality rises).")] = 3e-4,
+    batch_episodes: Annotated[int, typer.Option(help="Episodes played side by side per update.")] = 16,
+    episodes_per_update: Annotated[int, typer.Option(help="Episodes per policy update.")] = 16,
+    quiet: Quiet = False,
+) -> None:
+    """Record every transition of a REINFORCE agent learning online in the real env (HDF5)."""
+    from .stages.collect import CollectConfig, run_collect
+    res = _run(lambda: run_collect(CollectConfig(env, episodes, str(output), seed, lr, batch_episodes=batch_episodes,
+                                                 episodes_per_update=episodes_per_update, quiet=quiet)))
+    console.print(f"wrote {res.output}: {res.transitions} transitions, {res.episodes} episodes; mean return "
+                  f"first 100 {res.mean_return_first:.1f}, last 100 {res.mean_return_last:.1f} "
+                  f"({res.steps_per_second:.0f} steps/s)")
+
+
+@app.command()
+def split(
+    data: Annotated[Path, typer.Argument(help="Data set written by `mood collect`.")],
+    output: Output,
+    quality: Annotated[str | None, typer.Option(help="low: episodes [0, 2000); medium: [2000, 3000) "
+                                                     "subsampled to the size of low.")] = None,
+    episodes: Annotated[str | None, typer.Option(help="Any episode range START:STOP.")] = None,
+    max_rows: Annotated[int | None, typer.Option(help="Subsample to at most this many transitions.")] = None,
+    seed: Seed = 0,
+) -> None:
+    """Select an episode range of a data set (deterministic from the seed)."""
+    from .stages.split import SplitConfig, run_split
+    res = _run(lambda: run_split(SplitConfig(str(data), str(output), quality, episodes, max_rows, seed)))
+    console.print(f"wrote {res.output}: {res.transitions} transitions from {res.episodes} episodes; "
+                  f"top-10% episode return {res.top10_return:.1f}")
+
+
+@app.command("fit-flow")
+def fit_flow(
+    data: Annotated[Path, typer.Argument(help="Training data set (HDF5).")],
+    output: Output = Path("flow.pt"),
+    graph: Annotated[Path | None, typer.Option(help="Causal graph YAML (graphs/*.yaml).")] = None,
+    no_graph: Annotated[bool, typer.Option("--no-graph", help="Fit a plain MAF without the causal mask "
+                                                               "(the MOOD-RL baseline).")] = False,
+    epochs: Annotated[int, typer.Option(help="Passes over the data (paper: 2000).")] = 2000,
+    transforms: Annotated[int, typer.Option(help="Autoregressive transforms (paper: 5).")] = 5,
+    hidden: Annotated[str, typer.Option(help="Conditioner layer sizes (paper: 64,64,64).")] = "64,64,64",
+    lr: Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")] = 1e-4,
+    weight_decay: Annotated[float, typer.Option(help="L2 weight regularisation.")] = 1e-5,
+    batch_size: Annotated[int, typer.Option(help="Minibatch size.")] = 1024,
+    noise: Annotated[float, typer.Option(help="Std of the Gaussian noise added to standardised tuples.")] = 0.05,
+    holdout: Annotated[float, typer.Option(help="Fraction of tuples held out for the log-likelihood.")] = 0.1,
+    seed: Seed = 0,
+    device: Device = "cpu",
+    quiet: Quiet = False,
+) -> None:
+    """Fit the causal normalizing flow F to the (s, a, s', r) tuples of a data set."""
+    from .stages.fit_flow import FitFlowConfig, run_fit_flow
+
+    def go() -> Any:
+        if (graph is not None) == no_graph:
+            raise MoodError("give --graph GRAPH.yaml (MOOD-CRL) or --no-graph (MOOD-RL), not both or neither")
+        return run_fit_flow(FitFlowConfig(str(data), str(output), str(graph) if graph else None, epochs,
+                                          transforms, _hidden(hidden), "elu", lr, weight_decay, batch_size,
+                                          noise, holdout, seed, device, quiet))
+    res = _run(go)
+    console.print(f"wrote {res.output}: log-likelihood per tuple train {res.train_loglik:.3f}, held-out "
+                  f"{res.holdout_loglik:.3f}; inverse passes per layer {res.passes}")
+
+
+@app.command("fit-mapper")
+def fit_mapper(
+    data: Annotated[Path, typer.Argument(help="The data set the flow was fitted on.")],
+    flow: Annotated[Path, typer.Option(help="Flow checkpoint from `mood fit-flow`.")],
+    output: Output = Path("world.pt"),
+    test: Annotated[Path | None, typer.Option(help="A second data set to report one-step errors on.")] = None,
+    epochs: Annotated[int, typer.Option(help="Passes over the data (paper: 1000).")] = 1000,
+    hidden: Annotated[str, typer.Option(help="Mapper layer sizes (paper: 512,512,512,512).")] = "512,512,512,512",
+    lr: Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")] = 1e-4,
+    weight_decay: Annotated[float, typer.Option(help="L2 weight regularisation.")] = 1e-5,
+    batch_size: Annotated[int, typer.Option(help="Minibatch size.")] = 1024,
+    logp_quantile: Annotated[float, typer.Option(help="Default truncation threshold c: this quantile of "
+                                                      "the training tuples' log-likelihood.")] = 0.01,
+    seed: Seed = 0,
+    device: Device = "cpu",
+    quiet: Quiet = False,
+) -> None:
+    """Train the base-space mapper G and write a world-model checkpoint."""
+    from .stages.fit_mapper import FitMapperConfig, run_fit_mapper
+    res = _run(lambda: run_fit_mapper(FitMapperConfig(
+        str(data), str(flow), str(output), str(test) if test else None, epochs, _hidden(hidden), "leaky_relu",
+        lr, weight_decay, batch_size, logp_quantile, seed=seed, device=device, quiet=quiet)))
+    console.print(f"wrote {res.output}: default log-likelihood threshold c = {res.logp_threshold:.3f}")
+
+
+@app.command("train-policy")
+def train_policy(
+    output: Output = Path("policy.pt"),
+    world: Annotated[Path | None, typer.Option(help="World checkpoint (offline training in the model).")] = None,
+    env: Annotated[str | None, typer.Option(help="Train online in this real env instead (Online).")] = None,
+    algo: Annotated[str, typer.Option(help="Policy algorithm: reinforce.")] = "reinforce",
+    episodes: Annotated[int, typer.Option(help="Training episodes (paper: REINFORCE 5000).")] = 5000,
+    seed: Seed = 0,
+    lr: Annotated[float | None, typer.Option(help="Policy learning rate (default: the algorithm's).")] = None,
+    batch_episodes: Annotated[int, typer.Option(help="Episodes rolled out side by side.")] = 16,
+    eval_every: Annotated[int, typer.Option(help="Evaluate in the real env every N episodes.")] = 100,
+    eval_episodes: Annotated[int, typer.Option(help="Real-env episodes per evaluation.")] = 10,
+    logp_threshold: Annotated[float | None, typer.Option(help="Truncate a model episode when log p < c "
+                                                              "(default: the world's stored c).")] = None,
+    max_steps: Annotated[int | None, typer.Option(help="Model episode time limit (default: the env's).")] = None,
+    device: Device = "cpu",
+    quiet: Quiet = False,
+) -> None:
+    """Train a policy inside a world model (or online in the real env)."""
+    from .stages.train_policy import TrainPolicyConfig, run_train_policy
+    res = _run(lambda: run_train_policy(TrainPolicyConfig(
+        str(output), str(world) if world else None, env, algo, episodes, seed, lr, batch_episodes, eval_every,
+        eval_episodes, logp_threshold, max_steps, device, quiet)))
+    console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:.1f} "
+                  f"+- {res.final_real_se:.1f} (best {res.best_real_return:.1f})")
+
+
+@app.command()
+def evaluate(
+    policy: Annotated[Path | None, typer.Argument(help="Policy checkpoint from `mood train-policy`.")] = None,
+    env: Annotated[str | None, typer.Option(help="Env id (default: the policy's own).")] = None,
+    episodes: Annotated[int, typer.Option(help="Seeded evaluation episodes.")] = 20,
+    seed: Seed = 0,
+    random: Annotated[bool, typer.Option("--random", help="Evaluate a uniform random policy.")] = False,
+    stochastic: Annotated[bool, typer.Option("--stochastic", help="Sample actions instead of the mean.")] = False,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write the result as JSON.")] = None,
+) -> None:
+    """Run a policy in the real env over seeded episodes; print mean and standard error."""
+    from .stages.evaluate import EvaluateConfig, run_evaluate
+    env_id, res = _run(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
+                                                          random, stochastic, str(json_out) if json_out else None)))
+    typer.echo(f"{env_id}: return {res.mean:.1f} +- {res.se:.1f} (standard error, {len(res.returns)} episodes)")
+
+
+@app.command()
+def report(
+    runs: Annotated[list[Path], typer.Argument(help="Run folders of `mood train-policy`.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Report folder.")] = Path("report"),
+    data: Annotated[Path | None, typer.Option(help="Training data set, for the top-10% line.")] = None,
+    random_episodes: Annotated[int, typer.Option(help="Episodes for the random-policy row (0: skip).")] = 20,
+) -> None:
+    """Aggregate runs into a results table (Markdown, CSV) and a learning-curve PNG."""
+    from .reporting import ReportConfig, run_report
+    res = _run(lambda: run_report(ReportConfig([str(r) for r in runs], str(output),
+                                               str(data) if data else None, random_episodes)))
+    typer.echo(res.table_markdown)
+    typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        console.print("interrupted")
+        sys.exit(130)

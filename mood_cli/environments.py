@@ -1,0 +1,163 @@
+"""The real environments: per-env facts (variable names, termination rules) and a batch of gym envs.
+
+A termination rule is data, not code, so that it can travel inside a world checkpoint::
+
+    [{"dims": [1], "low": -0.2, "high": 0.2}]      # InvertedPendulum-v5: |angle| <= 0.2
+
+An episode terminates when the next state is non-finite or any listed dimension leaves
+its [low, high] range (the gymnasium v5 rules of REFERENCE section 3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import Tensor
+
+from .errors import MoodError
+from .rollouts import StepResult
+
+__all__ = ["EnvSpec", "ENV_SPECS", "env_spec", "make_env", "RealEnv", "terminated_by", "env_facts"]
+
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What mood knows about an environment beyond its gymnasium spaces."""
+
+    state: tuple[str, ...]
+    action: tuple[str, ...]
+    termination: tuple[dict[str, Any], ...] = field(default_factory=tuple)
+    max_steps: int = 1000
+
+
+def _joints(prefix: str, names: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(f"{prefix}{n}" for n in names)
+
+
+_HOPPER_J = ("thigh", "leg", "foot")
+_WALKER_J = ("thigh_right", "leg_right", "foot_right", "thigh_left", "leg_left", "foot_left")
+_CHEETAH_J = ("bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
+
+ENV_SPECS: dict[str, EnvSpec] = {
+    "InvertedPendulum-v5": EnvSpec(
+        state=("cart_x", "pole_angle", "cart_vel", "pole_angvel"),
+        action=("force",),
+        termination=({"dims": [1], "low": -0.2, "high": 0.2},),
+    ),
+    "Hopper-v5": EnvSpec(
+        state=("z", "pitch", *_HOPPER_J, "vx", "vz", "vpitch", *_joints("v", _HOPPER_J)),
+        action=_joints("a_", _HOPPER_J),
+        termination=(
+            {"dims": [0], "low": 0.7, "high": INF},
+            {"dims": [1], "low": -0.2, "high": 0.2},
+            {"dims": list(range(1, 11)), "low": -100.0, "high": 100.0},
+        ),
+    ),
+    "Walker2d-v5": EnvSpec(
+        state=("z", "pitch", *_WALKER_J, "vx", "vz", "vpitch", *_joints("v", _WALKER_J)),
+        action=_joints("a_", _WALKER_J),
+        termination=({"dims": [0], "low": 0.8, "high": 2.0}, {"dims": [1], "low": -1.0, "high": 1.0}),
+    ),
+    "HalfCheetah-v5": EnvSpec(
+        state=("z", "pitch", *_CHEETAH_J, "vx", "vz", "vpitch", *_joints("v", _CHEETAH_J)),
+        action=_joints("a_", _CHEETAH_J),
+        termination=(),
+    ),
+}
+
+
+def env_spec(env_id: str) -> EnvSpec:
+    """The :class:`EnvSpec` of a supported env, or a clear error naming the supported ones."""
+    if env_id not in ENV_SPECS:
+        raise MoodError(f"unknown env id '{env_id}': mood supports {', '.join(ENV_SPECS)}")
+    return ENV_SPECS[env_id]
+
+
+def terminated_by(rule: list[dict[str, Any]] | tuple[dict[str, Any], ...], next_obs: Tensor) -> Tensor:
+    """Apply a termination rule to a batch of next states (B, |s|) -> (B,) bool."""
+    done = ~torch.isfinite(next_obs).all(dim=-1)
+    for cond in rule:
+        x = next_obs[..., list(cond["dims"])]
+        done |= ((x < cond["low"]) | (x > cond["high"])).any(dim=-1)
+    return done
+
+
+def make_env(env_id: str, seed: int | None = None) -> gym.Env:
+    """``gymnasium.make`` with one clear error line for an unknown or broken id."""
+    env_spec(env_id)
+    try:
+        env = gym.make(env_id)
+    except Exception as exc:  # noqa: BLE001 - gymnasium raises several error types
+        raise MoodError(f"could not create env '{env_id}' ({type(exc).__name__}: {exc}); "
+                        "check that gymnasium[mujoco] is installed") from None
+    if seed is not None:
+        env.action_space.seed(seed)
+    return env
+
+
+def env_facts(env_id: str) -> dict[str, Any]:
+    """Dimensions, bounds, termination rule and time limit of an env, as plain data."""
+    spec = env_spec(env_id)
+    env = make_env(env_id)
+    try:
+        obs_dim = int(np.prod(env.observation_space.shape))
+        low, high = env.action_space.low.astype(np.float32), env.action_space.high.astype(np.float32)
+        max_steps = env.spec.max_episode_steps or spec.max_steps
+    finally:
+        env.close()
+    return {
+        "env_id": env_id,
+        "obs_dim": obs_dim,
+        "act_dim": int(low.shape[0]),
+        "action_low": low.tolist(),
+        "action_high": high.tolist(),
+        "termination": [dict(c) for c in spec.termination],
+        "max_steps": int(max_steps),
+        "state_names": list(spec.state),
+        "action_names": list(spec.action),
+    }
+
+
+class RealEnv:
+    """A batch of independent gymnasium envs behind the :class:`~mood_cli.rollouts.BatchEnv` protocol.
+
+    Each episode of a batch runs in its own env instance and is stepped only while alive,
+    so there is no autoreset to get wrong: a finished env just stops being stepped.
+    """
+
+    def __init__(self, env_id: str, num_envs: int = 1) -> None:
+        self.env_id = env_id
+        self.envs = [make_env(env_id) for _ in range(num_envs)]
+        facts = env_facts(env_id)
+        self.obs_dim, self.act_dim = facts["obs_dim"], facts["act_dim"]
+        self.action_low = torch.tensor(facts["action_low"])
+        self.action_high = torch.tensor(facts["action_high"])
+        self.max_steps = facts["max_steps"]
+
+    def reset(self, n: int, seed: int) -> Tensor:
+        while len(self.envs) < n:
+            self.envs.append(make_env(self.env_id))
+        obs = [self.envs[i].reset(seed=seed + i)[0] for i in range(n)]
+        return torch.as_tensor(np.stack(obs), dtype=torch.float32)
+
+    def step(self, idx: Tensor, actions: Tensor) -> StepResult:
+        acts = actions.detach().cpu().numpy().astype(np.float64)
+        out = [self.envs[i].step(a) for i, a in zip(idx.tolist(), acts, strict=True)]
+        obs, rew, term, trunc, _ = zip(*out, strict=True)
+        return StepResult(
+            obs=torch.as_tensor(np.stack(obs), dtype=torch.float32),
+            reward=torch.as_tensor(np.asarray(rew), dtype=torch.float32),
+            terminated=torch.as_tensor(np.asarray(term), dtype=torch.bool),
+            truncated=torch.as_tensor(np.asarray(trunc), dtype=torch.bool),
+        )
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()

@@ -1,0 +1,42 @@
+"""Real-env evaluation: seeded episodes, mean and standard error of the return."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .environments import RealEnv
+from .rollouts import Policy, rollout
+
+__all__ = ["EvalResult", "evaluate_policy", "EVAL_SEED"]
+
+EVAL_SEED = 10_000_019  # evaluation episodes never share reset seeds with training episodes
+
+
+@dataclass
+class EvalResult:
+    mean: float
+    se: float
+    returns: list[float]
+    lengths: list[int]
+
+    def as_dict(self) -> dict:
+        return {"mean": self.mean, "se": self.se, "episodes": len(self.returns),
+                "returns": self.returns, "lengths": self.lengths}
+
+
+def evaluate_policy(env: RealEnv, policy: Policy, episodes: int, seed: int = 0,
+                    deterministic: bool = True) -> EvalResult:
+    """Run ``episodes`` seeded episodes in the real env (seeds ``EVAL_SEED + seed*1000 + i``)."""
+    was_training = getattr(policy, "training", False)
+    if hasattr(policy, "eval"):
+        policy.eval()
+    batch = rollout(env, policy, episodes, EVAL_SEED + seed * 1000, deterministic=deterministic)
+    if was_training:
+        policy.train()
+    rets = batch.returns.tolist()
+    mean = sum(rets) / len(rets)
+    var = sum((r - mean) ** 2 for r in rets) / max(len(rets) - 1, 1)
+    return EvalResult(mean, math.sqrt(var / len(rets)), rets, [int(n) for n in batch.lengths])
+
+

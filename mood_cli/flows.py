@@ -1,0 +1,110 @@
+r"""Causal normalizing flows over transition tuples ``x = (s, a, s', r)``.
+
+:class:`TupleFlow` is a masked autoregressive flow (zuko's MAF, affine transforms) on
+standardised tuples ``z = (x - mu) / sigma``. With a causal graph, every layer uses the
+graph's adjacency ``A`` (``A[i, j]``: ``x_j`` is a parent of ``x_i``), so the whole flow's
+Jacobian :math:`\partial u_i / \partial x_j` is zero unless there is a directed path
+``j -> i`` in the DAG, and the inverse needs one pass per topological generation. Without
+a graph (MOOD-RL) the layers alternate the natural and the reversed variable order.
+
+The density is reported in data space,
+:math:`\log p_x(x) = \log p_z(z) - \sum_i \log \sigma_i`.
+
+Example:
+    >>> A = torch.eye(3, dtype=torch.bool); A[2, 0] = True
+    >>> flow = TupleFlow(3, adjacency=A, transforms=2, hidden=(16,))
+    >>> x = torch.randn(8, 3)
+    >>> torch.allclose(flow.decode(flow.encode(x)), x, atol=1e-4)
+    True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+import zuko
+from torch import Tensor, nn
+from zuko.flows.autoregressive import MaskedAutoregressiveTransform
+
+from .policies import ACTIVATIONS
+
+__all__ = ["TupleFlow"]
+
+
+class TupleFlow(nn.Module):
+    """A MAF over standardised tuples, optionally masked by a causal adjacency matrix."""
+
+    def __init__(self, features: int, adjacency: Tensor | None = None, transforms: int = 5,
+                 hidden: Sequence[int] = (64, 64, 64), activation: str = "elu",
+                 mean: Tensor | None = None, std: Tensor | None = None) -> None:
+        super().__init__()
+        self.config = {"features": features, "transforms": transforms, "hidden": list(hidden),
+                       "activation": activation, "causal": adjacency is not None}
+        self.register_buffer("mean", torch.zeros(features) if mean is None else mean.float())
+        self.register_buffer("std", torch.ones(features) if std is None else std.float())
+        if adjacency is not None:
+            adjacency = torch.as_tensor(adjacency, dtype=torch.bool)
+            self.register_buffer("adjacency", adjacency.clone())
+        else:
+            self.adjacency = None
+        act = ACTIVATIONS[activation]
+        layers = []
+        for i in range(transforms):
+            if adjacency is not None:
+                kw: dict[str, Any] = {"adjacency": adjacency}
+            else:
+                order = torch.arange(features)
+                kw = {"order": order if i % 2 == 0 else order.flip(0)}
+            layers.append(MaskedAutoregressiveTransform(features, hidden_features=tuple(hidden),
+                                                        activation=act, **kw))
+        base = zuko.lazy.UnconditionalDistribution(
+            zuko.distributions.DiagNormal, torch.zeros(features), torch.ones(features), buffer=True)
+        self.flow = zuko.lazy.Flow(layers, base)
+
+    @property
+    def passes(self) -> int:
+        """Sequential passes one layer's inverse costs (generations of the DAG, or D)."""
+        return int(self.flow.transform.transforms[0].passes)
+
+    def standardize(self, x: Tensor) -> Tensor:
+        return (x - self.mean) / self.std
+
+    def encode(self, x: Tensor) -> Tensor:
+        """``u = F(x)``: data to base space (one pass)."""
+        return self.flow().transform(self.standardize(x))
+
+    def decode(self, u: Tensor) -> Tensor:
+        """``x = F^{-1}(u)``: base to data space."""
+        return self.flow().transform.inv(u) * self.std + self.mean
+
+    def log_prob_standardized(self, z: Tensor) -> Tensor:
+        return self.flow().log_prob(z)
+
+    def log_prob(self, x: Tensor) -> Tensor:
+        """Data-space log density, shape (B,)."""
+        return self.flow().log_prob(self.standardize(x)) - torch.log(self.std).sum()
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        state = {k: v.detach().cpu() for k, v in self.state_dict().items()}
+        return {"flow_config": dict(self.config), "flow_state": state,
+                "adjacency": None if self.adjacency is None else self.adjacency.cpu()}
+
+    @classmethod
+    def from_checkpoint(cls, blob: dict[str, Any]) -> TupleFlow:
+        cfg = dict(blob["flow_config"])
+        cfg.pop("causal", None)
+        flow = cls(adjacency=blob.get("adjacency"), **cfg)
+        flow.load_state_dict(blob["flow_state"])
+        return flow
+
+
+def standardization(x: Tensor) -> tuple[Tensor, Tensor]:
+    """Per-feature mean and std; a constant feature gets std 1 (it stays constant, not inf)."""
+    mean, std = x.mean(0), x.std(0)
+    std = torch.where(std > 1e-6 * (1 + mean.abs()), std, torch.ones_like(std))
+    return mean, std
+
+
+__all__ += ["standardization"]

@@ -1,0 +1,128 @@
+"""The Gaussian policy every algorithm trains, with its observation normaliser.
+
+The policy acts in a normalised action space: ``a_raw ~ N(mu(s), sigma)`` and the env
+receives ``low + (clip(a_raw, -1, 1) + 1) (high - low) / 2``. Observations are
+standardised by running statistics that are saved with the weights, so a checkpoint
+acts alone (:meth:`GaussianPolicy.from_checkpoint`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+__all__ = ["RunningNorm", "GaussianPolicy", "mlp", "ACTIVATIONS"]
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {
+    "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU, "silu": nn.SiLU,
+}
+
+
+def mlp(inp: int, out: int, hidden: Sequence[int], activation: str = "tanh",
+        out_gain: float | None = None) -> nn.Sequential:
+    """A plain MLP; with ``out_gain`` the layers get orthogonal init (CleanRL style)."""
+    act = ACTIVATIONS[activation]
+    layers: list[nn.Module] = []
+    sizes = [inp, *hidden]
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+        layers += [nn.Linear(a, b), act()]
+    layers.append(nn.Linear(sizes[-1], out))
+    if out_gain is not None:
+        linears = [m for m in layers if isinstance(m, nn.Linear)]
+        for lin in linears:
+            nn.init.orthogonal_(lin.weight, gain=math.sqrt(2) if lin is not linears[-1] else out_gain)
+            nn.init.zeros_(lin.bias)
+    return nn.Sequential(*layers)
+
+
+class RunningNorm(nn.Module):
+    """Running mean and variance (Chan et al. parallel update), applied as ``(x - mu) / sigma``."""
+
+    def __init__(self, dim: int, clip: float = 10.0) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("var", torch.ones(dim))
+        self.register_buffer("count", torch.tensor(1e-4))
+        self.clip = clip
+
+    @torch.no_grad()
+    def update(self, x: Tensor) -> None:
+        x = x.reshape(-1, x.shape[-1]).to(self.mean)
+        n = x.shape[0]
+        if n == 0:
+            return
+        mean, var = x.mean(0), x.var(0, unbiased=False)
+        delta, total = mean - self.mean, self.count + n
+        self.mean += delta * n / total
+        self.var = (self.var * self.count + var * n + delta**2 * self.count * n / total) / total
+        self.count = total
+
+    def forward(self, x: Tensor) -> Tensor:
+        return ((x - self.mean) / torch.sqrt(self.var + 1e-8)).clamp(-self.clip, self.clip)
+
+
+class GaussianPolicy(nn.Module):
+    """``pi(a | s) = N(mu_theta(norm(s)), diag(exp(log_std)))`` in the normalised action space."""
+
+    def __init__(self, obs_dim: int, act_dim: int, action_low: Sequence[float], action_high: Sequence[float],
+                 hidden: Sequence[int] = (64, 64), activation: str = "tanh", log_std: float = -0.5) -> None:
+        super().__init__()
+        self.config = {"obs_dim": obs_dim, "act_dim": act_dim, "action_low": list(map(float, action_low)),
+                       "action_high": list(map(float, action_high)), "hidden": list(hidden),
+                       "activation": activation, "log_std": log_std}
+        self.norm = RunningNorm(obs_dim)
+        self.mu = mlp(obs_dim, act_dim, hidden, activation, out_gain=0.01)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std)))
+        self.register_buffer("low", torch.tensor(self.config["action_low"]))
+        self.register_buffer("high", torch.tensor(self.config["action_high"]))
+
+    def dist(self, obs: Tensor) -> torch.distributions.Normal:
+        mu = self.mu(self.norm(obs))
+        return torch.distributions.Normal(mu, self.log_std.exp().expand_as(mu))
+
+    def log_prob(self, obs: Tensor, raw: Tensor) -> Tensor:
+        return self.dist(obs).log_prob(raw).sum(-1)
+
+    def sample(self, obs: Tensor, deterministic: bool = False) -> Tensor:
+        d = self.dist(obs)
+        return d.mean if deterministic else d.sample()
+
+    def to_env(self, raw: Tensor) -> Tensor:
+        return self.low + (raw.clamp(-1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, deterministic: bool = True) -> Tensor:
+        """Env-scale action for a batch of observations (what a deployed policy calls)."""
+        return self.to_env(self.sample(obs, deterministic))
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        return {"policy_config": dict(self.config),
+                "policy_state": {k: v.detach().cpu() for k, v in self.state_dict().items()}}
+
+    @classmethod
+    def from_checkpoint(cls, blob: dict[str, Any]) -> GaussianPolicy:
+        policy = cls(**blob["policy_config"])
+        policy.load_state_dict(blob["policy_state"])
+        return policy
+
+
+class UniformPolicy(nn.Module):
+    """Uniformly random actions over the bounds (the 'random policy' row of the results table)."""
+
+    def __init__(self, action_low: Tensor, action_high: Tensor, seed: int = 0) -> None:
+        super().__init__()
+        self.low, self.high = action_low, action_high
+        self.gen = torch.Generator().manual_seed(seed)
+
+    def sample(self, obs: Tensor, deterministic: bool = False) -> Tensor:
+        return torch.rand(obs.shape[0], self.low.shape[0], generator=self.gen) * 2 - 1
+
+    def to_env(self, raw: Tensor) -> Tensor:
+        return self.low + (raw + 1.0) * 0.5 * (self.high - self.low)
+
+
+__all__ += ["UniformPolicy"]

@@ -1,0 +1,89 @@
+"""Run folders: every training stage writes ``config.yaml``, ``metrics.csv``, ``log.txt`` and
+``result.json`` into a folder named after its output (``-o runs/ip/flow.pt`` -> ``runs/ip/flow/``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from .artifacts import atomic_write
+
+__all__ = ["RunDir", "run_dir_for", "progress", "console"]
+
+console = Console(stderr=True, soft_wrap=True)
+
+
+def run_dir_for(output: str | Path) -> Path:
+    """The run folder of an output file: its path without the suffix."""
+    output = Path(output)
+    return output.with_suffix("") if output.suffix else output.with_name(output.name + "_run")
+
+
+class RunDir:
+    """A run folder with an append-only metrics CSV (flushed per row, so a killed run keeps its log)."""
+
+    def __init__(self, path: str | Path, config: dict[str, Any], resume: bool = False) -> None:
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=True)
+        self.start = time.time()
+        with atomic_write(self.path / "config.yaml") as tmp:
+            tmp.write_text(yaml.safe_dump(json.loads(json.dumps(config, default=str)), sort_keys=False))
+        mode = "a" if resume else "w"
+        self._metrics = open(self.path / "metrics.csv", mode, newline="")  # noqa: SIM115
+        self._writer: csv.DictWriter | None = None
+        self._log = open(self.path / "log.txt", mode)  # noqa: SIM115
+
+    def log(self, msg: str) -> None:
+        self._log.write(f"[{time.time() - self.start:9.1f}s] {msg}\n")
+        self._log.flush()
+
+    def metric(self, row: dict[str, Any]) -> None:
+        row = {"wall_s": round(time.time() - self.start, 3), **row}
+        if self._writer is None:
+            self._writer = csv.DictWriter(self._metrics, fieldnames=list(row))
+            if self._metrics.tell() == 0:
+                self._writer.writeheader()
+        self._writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+        self._metrics.flush()
+
+    def finish(self, result: dict[str, Any]) -> None:
+        result = {"wall_s": round(time.time() - self.start, 3), **result}
+        with atomic_write(self.path / "result.json") as tmp:
+            tmp.write_text(json.dumps(result, indent=2, default=str))
+        self.close()
+
+    def close(self) -> None:
+        self._metrics.close()
+        self._log.close()
+
+
+@contextmanager
+def progress(description: str, total: int, quiet: bool = False) -> Iterator[Any]:
+    """A rich progress bar; ``bar.advance(n, info)`` moves it and shows a short status text."""
+    cols = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn()]
+    with Progress(*cols, console=console, disable=quiet, transient=False) as prog:
+        task = prog.add_task(description, total=total, info="")
+
+        class Bar:
+            def advance(self, n: int = 1, info: str | None = None) -> None:
+                prog.update(task, advance=n, **({"info": info} if info is not None else {}))
+
+        yield Bar()

@@ -1,0 +1,103 @@
+"""``mood collect``: a REINFORCE agent learns online in the real env; every transition is recorded.
+
+The episodes are numbered in the order they were played, so ``episodes [0, 2000)`` are
+the agent's first 2000 (the paper's low-quality data) and ``[2000, 3000)`` its next 1000.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..agents import TrainLoop, make_agent
+from ..artifacts import check_output_path, versions
+from ..datasets import TransitionData, save_dataset
+from ..environments import RealEnv, env_spec
+from ..errors import MoodError
+from ..rollouts import EpisodeBatch
+from ..runs import RunDir, progress, run_dir_for
+
+__all__ = ["CollectConfig", "CollectResult", "run_collect"]
+
+
+@dataclass
+class CollectConfig:
+    env: str
+    episodes: int
+    output: str
+    seed: int = 0
+    lr: float = 1e-3
+    gamma: float = 0.99
+    batch_episodes: int = 16
+    episodes_per_update: int = 1
+    quiet: bool = False
+
+
+@dataclass
+class CollectResult:
+    output: Path
+    transitions: int
+    episodes: int
+    mean_return_first: float
+    mean_return_last: float
+    steps_per_second: float
+
+
+def run_collect(cfg: CollectConfig) -> CollectResult:
+    env_spec(cfg.env)
+    if cfg.episodes < 1:
+        raise MoodError(f"--episodes must be at least 1, got {cfg.episodes}")
+    out = check_output_path(cfg.output)
+    torch.manual_seed(cfg.seed)
+    env = RealEnv(cfg.env, cfg.batch_episodes)
+    agent = make_agent("reinforce", env, {"lr": cfg.lr, "gamma": cfg.gamma,
+                                           "batch_episodes": cfg.batch_episodes,
+                                           "episodes_per_update": cfg.episodes_per_update})
+    run = RunDir(run_dir_for(out), asdict(cfg))
+    chunks: dict[str, list[np.ndarray]] = {k: [] for k in
+                                           ("obs", "act", "rew", "nxt", "term", "trunc", "ep", "ret", "t")}
+    returns: list[float] = []
+
+    def record(done: int, batch: EpisodeBatch, stats: dict[str, float]) -> None:
+        first = done - batch.n
+        lengths = batch.lengths
+        em = batch.episode_major
+        chunks["obs"].append(em(batch.obs).numpy())
+        chunks["act"].append(em(batch.actions).numpy())
+        chunks["rew"].append(em(batch.rewards).numpy())
+        chunks["nxt"].append(em(batch.next_obs).numpy())
+        chunks["term"].append(em(batch.terminated).numpy())
+        chunks["trunc"].append(em(batch.truncated).numpy())
+        ids = torch.arange(first, done).repeat_interleave(lengths)
+        chunks["ep"].append(ids.numpy())
+        chunks["ret"].append(batch.returns.repeat_interleave(lengths).numpy())
+        chunks["t"].append(torch.cat([torch.arange(int(n)) for n in lengths]).numpy())
+        returns.extend(batch.returns.tolist())
+        recent = float(np.mean(returns[-100:]))
+        run.metric({"episodes": done, "mean_return": float(batch.returns.mean()),
+                    "return_last100": recent, "steps": int(lengths.sum()), **stats})
+        bar.advance(batch.n, f"return(last 100) {recent:8.1f}")
+
+    import time
+    t0 = time.time()
+    with progress(f"collect {cfg.env}", cfg.episodes, cfg.quiet) as bar:
+        TrainLoop(env, agent, cfg.episodes, cfg.seed).run(record)
+    elapsed = time.time() - t0
+    env.close()
+    cat = {k: np.concatenate(v) for k, v in chunks.items()}
+    data = TransitionData(
+        observations=cat["obs"], actions=cat["act"], rewards=cat["rew"], next_observations=cat["nxt"],
+        terminals=cat["term"], timeouts=cat["trunc"] & ~cat["term"], episode_index=cat["ep"].astype(np.int64),
+        episode_return=cat["ret"], step_index=cat["t"].astype(np.int64),
+        attrs={"env_id": cfg.env, "seed": cfg.seed, "versions": json.dumps(versions()),
+               "provenance": json.dumps({"stage": "collect", "config": asdict(cfg), "inputs": {}})},
+    )
+    save_dataset(data, out)
+    res = CollectResult(out, len(data), cfg.episodes, float(np.mean(returns[:100])),
+                        float(np.mean(returns[-100:])), len(data) / max(elapsed, 1e-9))
+    run.finish({k: str(v) if isinstance(v, Path) else v for k, v in asdict(res).items()})
+    return res

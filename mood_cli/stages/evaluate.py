@@ -1,0 +1,60 @@
+"""``mood evaluate``: run a policy checkpoint (or a uniform random policy) in the real env."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+from ..artifacts import atomic_write, load_checkpoint
+from ..environments import RealEnv, env_facts
+from ..errors import MoodError
+from ..evaluation import EvalResult, evaluate_policy
+from ..policies import GaussianPolicy, UniformPolicy
+
+__all__ = ["EvaluateConfig", "run_evaluate"]
+
+
+@dataclass
+class EvaluateConfig:
+    policy: str | None = None
+    env: str | None = None
+    episodes: int = 20
+    seed: int = 0
+    random: bool = False
+    stochastic: bool = False
+    json: str | None = None
+
+
+def run_evaluate(cfg: EvaluateConfig) -> tuple[str, EvalResult]:
+    """Returns the env id and the evaluation; writes ``--json`` atomically if asked."""
+    if cfg.episodes < 1:
+        raise MoodError(f"--episodes must be at least 1, got {cfg.episodes}")
+    if cfg.random == (cfg.policy is not None):
+        raise MoodError("give a POLICY checkpoint or --random (with --env), not both or neither")
+    if cfg.random:
+        if not cfg.env:
+            raise MoodError("--random needs --env ENV")
+        env_id = cfg.env
+        facts = env_facts(env_id)
+        import torch
+        policy = UniformPolicy(torch.tensor(facts["action_low"]), torch.tensor(facts["action_high"]), cfg.seed)
+    else:
+        blob = load_checkpoint(cfg.policy, "policy")
+        env_id = cfg.env or blob["env_id"]
+        facts = env_facts(env_id)
+        pc = blob["policy_config"]
+        if (pc["obs_dim"], pc["act_dim"]) != (facts["obs_dim"], facts["act_dim"]):
+            raise MoodError(f"{cfg.policy} acts on {pc['obs_dim']}/{pc['act_dim']} state/action dimensions but "
+                            f"{env_id} has {facts['obs_dim']}/{facts['act_dim']}: evaluate it on "
+                            f"{blob['env_id']}")
+        policy = GaussianPolicy.from_checkpoint(blob)
+    env = RealEnv(env_id, cfg.episodes)
+    res = evaluate_policy(env, policy, cfg.episodes, cfg.seed, deterministic=not cfg.stochastic)
+    env.close()
+    if cfg.json:
+        with atomic_write(cfg.json) as tmp:
+            tmp.write_text(json.dumps({"env_id": env_id, "policy": cfg.policy or "random", "seed": cfg.seed,
+                                       **res.as_dict()}, indent=2))
+    return env_id, res
+
+

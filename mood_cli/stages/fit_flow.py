@@ -1,0 +1,127 @@
+"""``mood fit-flow``: fit the (causal) normalizing flow F to the data set's tuples by maximum likelihood.
+
+Training minimises ``-log p(z + eps)`` over standardised tuples ``z`` with small
+Gaussian noise ``eps ~ N(0, noise^2)`` (default 0.05): near-deterministic dynamics
+otherwise make the density degenerate (the likelihood runs away and the inverse
+becomes useless, REFERENCE section 2). Adam's weight decay is the paper's weight
+regularisation. Each epoch logs the clean train and held-out log-likelihood per tuple.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+
+from ..artifacts import check_output_path, provenance, save_checkpoint, sha256_file
+from ..datasets import load_dataset
+from ..errors import MoodError
+from ..fitting import batched, fit, resolve_device
+from ..flows import TupleFlow, standardization
+from ..graphs import load_graph
+from ..runs import RunDir, progress, run_dir_for
+
+__all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES"]
+
+QUANTILES = (0.001, 0.01, 0.05, 0.1)
+
+
+@dataclass
+class FitFlowConfig:
+    data: str
+    output: str
+    graph: str | None = None
+    epochs: int = 2000
+    transforms: int = 5
+    hidden: tuple[int, ...] = (64, 64, 64)
+    activation: str = "elu"
+    lr: float = 1e-4
+    weight_decay: float = 1e-5
+    batch_size: int = 1024
+    noise: float = 0.05
+    holdout: float = 0.1
+    seed: int = 0
+    device: str = "cpu"
+    quiet: bool = False
+    eval_rows: int = 10_000
+
+
+@dataclass
+class FitFlowResult:
+    output: Path
+    train_loglik: float
+    holdout_loglik: float
+    passes: int
+    logp_quantiles: dict[str, float]
+
+
+def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
+    if cfg.epochs < 1 or cfg.batch_size < 1:
+        raise MoodError("--epochs and --batch-size must be at least 1")
+    if not 0 <= cfg.holdout < 1:
+        raise MoodError(f"--holdout must be in [0, 1), got {cfg.holdout}")
+    out = check_output_path(cfg.output, [cfg.data])
+    device = resolve_device(cfg.device)
+    data = load_dataset(cfg.data)
+    graph = load_graph(cfg.graph) if cfg.graph else None
+    if graph is not None:
+        graph.check_dims(data.obs_dim, data.act_dim, f"data set {cfg.data}")
+        if graph.env and data.env_id and graph.env != data.env_id:
+            raise MoodError(f"graph {cfg.graph} is for {graph.env} but {cfg.data} was collected on "
+                            f"{data.env_id}: pass the graph of that env")
+    torch.manual_seed(cfg.seed)
+    x = torch.as_tensor(data.tuples(), device=device)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    perm = torch.randperm(len(x), generator=gen).to(device)
+    n_hold = int(len(x) * cfg.holdout)
+    hold, train = x[perm[:n_hold]], x[perm[n_hold:]]
+    if len(train) < 2:
+        raise MoodError(f"{cfg.data} has too few transitions ({len(x)}) to fit a flow")
+    mean, std = standardization(train)
+    adjacency = graph.adjacency() if graph is not None else None
+    flow = TupleFlow(x.shape[1], adjacency, cfg.transforms, cfg.hidden, cfg.activation, mean, std).to(device)
+    z_train = flow.standardize(train)
+    ev_train, ev_hold = train[:cfg.eval_rows], hold[:cfg.eval_rows]
+    run = RunDir(run_dir_for(out), asdict(cfg))
+    run.log(f"{len(train)} train / {len(hold)} held-out tuples of dimension {x.shape[1]}; "
+            f"inverse passes per layer: {flow.passes}")
+
+    def loss_fn(rows: torch.Tensor) -> torch.Tensor:
+        z = z_train[rows]
+        return -flow.log_prob_standardized(z + cfg.noise * torch.randn_like(z)).mean()
+
+    last: dict[str, float] = {}
+
+    def on_epoch(epoch: int, loss: float) -> None:
+        with torch.no_grad():
+            ll_tr = flow.log_prob(ev_train).mean().item()
+            ll_ho = flow.log_prob(ev_hold).mean().item() if len(ev_hold) else float("nan")
+        last.update(epoch=epoch, loss=loss, train_loglik=ll_tr, holdout_loglik=ll_ho)
+        run.metric(dict(last))
+        bar.advance(1, f"loglik train {ll_tr:8.3f} held-out {ll_ho:8.3f}")
+
+    with progress("fit-flow", cfg.epochs, cfg.quiet) as bar:
+        fit(loss_fn, flow.parameters(), len(train), cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
+            cfg.seed, on_epoch, device)
+    flow.eval()
+    ll_all = batched(flow.log_prob, train)
+    if not torch.isfinite(ll_all).all():
+        raise MoodError("the fitted flow gives non-finite log-likelihoods: raise --noise or lower --lr")
+    qs = {str(q): torch.quantile(ll_all[:1_000_000].double(), q).item() for q in QUANTILES}
+    blob = {
+        **flow.to_checkpoint(),
+        "graph": graph.to_dict() if graph is not None else None,
+        "env_id": data.env_id,
+        "obs_dim": data.obs_dim,
+        "act_dim": data.act_dim,
+        "data_sha256": sha256_file(cfg.data),
+        "logp_quantiles": qs,
+        "metrics": dict(last),
+        "provenance": provenance("fit-flow", asdict(cfg), {"data": cfg.data, **({"graph": cfg.graph}
+                                                                                   if cfg.graph else {})}),
+    }
+    save_checkpoint(out, "flow", blob)
+    res = FitFlowResult(out, last["train_loglik"], last["holdout_loglik"], flow.passes, qs)
+    run.finish({**asdict(res), "output": str(out)})
+    return res

@@ -1,0 +1,162 @@
+r"""``mood fit-mapper``: train the base-space mapper G and write a self-contained world checkpoint.
+
+With ``U = F(x)`` and ``U~ = F(x~)`` computed once over the data (paper Algorithm 1),
+G minimises the L1 loss :math:`\| U - G(\tilde U) \|_1` over the coordinates it predicts
+(those of ``s'`` and ``r`` for a causal flow, all of them otherwise). The world
+checkpoint holds the flow, G, the env's termination rule and time limit, the data's
+episode start states and the default log-likelihood threshold ``c``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint, sha256_file
+from ..datasets import TransitionData, load_dataset
+from ..environments import env_facts
+from ..errors import MoodError
+from ..fitting import batched, fit, resolve_device
+from ..flows import TupleFlow
+from ..runs import RunDir, console, progress, run_dir_for
+from ..world_models import FlowWorld, Mapper, WorldModel, perturbed
+
+__all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors"]
+
+
+@dataclass
+class FitMapperConfig:
+    data: str
+    flow: str
+    output: str
+    test: str | None = None
+    epochs: int = 1000
+    hidden: tuple[int, ...] = (512, 512, 512, 512)
+    activation: str = "leaky_relu"
+    lr: float = 1e-4
+    weight_decay: float = 1e-5
+    batch_size: int = 1024
+    logp_quantile: float = 0.01
+    error_rows: int = 20_000
+    seed: int = 0
+    device: str = "cpu"
+    quiet: bool = False
+
+
+@dataclass
+class FitMapperResult:
+    output: Path
+    errors: dict[str, dict[str, float]]
+    logp_threshold: float
+
+
+@torch.no_grad()
+def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: torch.device) -> dict[str, float]:
+    """Mean absolute one-step error of s' and r, and the copy-the-state baseline (s' = s, r = mean r)."""
+    n = min(rows, len(data))
+    idx = torch.linspace(0, len(data) - 1, n).long()
+    s = torch.as_tensor(data.observations, device=device)[idx]
+    a = torch.as_tensor(data.actions, device=device)[idx]
+    s2 = torch.as_tensor(data.next_observations, device=device)[idx]
+    r = torch.as_tensor(data.rewards, device=device)[idx]
+    preds = [world.predict(s[i:i + 8192], a[i:i + 8192]) for i in range(0, n, 8192)]
+    p_s2 = torch.cat([p[0] for p in preds])
+    p_r = torch.cat([p[1] for p in preds])
+    finite = torch.isfinite(p_s2).all(1) & torch.isfinite(p_r)
+    fin = finite.float().mean().item()
+    p_s2, p_r = torch.where(finite[:, None], p_s2, s), torch.where(finite, p_r, torch.zeros_like(p_r))
+    return {"s_next_mae": (p_s2 - s2).abs().mean().item(), "reward_mae": (p_r - r).abs().mean().item(),
+            "copy_s_next_mae": (s - s2).abs().mean().item(),
+            "copy_reward_mae": (r - r.mean()).abs().mean().item(), "finite_fraction": fin, "rows": n}
+
+
+def world_facts(data: TransitionData, env_id: str | None) -> dict[str, Any]:
+    env_id = env_id or data.env_id
+    if not env_id:
+        raise MoodError("the data set names no env: pass --env with the gymnasium id it was collected on")
+    facts = env_facts(env_id)
+    if (facts["obs_dim"], facts["act_dim"]) != (data.obs_dim, data.act_dim):
+        raise MoodError(f"{env_id} has {facts['obs_dim']} observation and {facts['act_dim']} action dimensions "
+                        f"but the data has {data.obs_dim} and {data.act_dim}: pass the env it was collected on")
+    return facts
+
+
+def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
+    if cfg.epochs < 1 or cfg.batch_size < 1:
+        raise MoodError("--epochs and --batch-size must be at least 1")
+    out = check_output_path(cfg.output, [cfg.data, cfg.flow])
+    device = resolve_device(cfg.device)
+    data = load_dataset(cfg.data)
+    test = load_dataset(cfg.test) if cfg.test else None
+    blob = load_checkpoint(cfg.flow, "flow")
+    if blob["data_sha256"] != sha256_file(cfg.data):
+        raise MoodError(f"{cfg.flow} was fitted on another data set than {cfg.data}: fit the mapper on the "
+                        "flow's own data (or refit the flow on this one)")
+    facts = world_facts(data, blob.get("env_id"))
+    if test is not None and (test.obs_dim, test.act_dim) != (data.obs_dim, data.act_dim):
+        raise MoodError(f"--test {cfg.test} has {test.obs_dim}/{test.act_dim} state/action dimensions but "
+                        f"{cfg.data} has {data.obs_dim}/{data.act_dim}: use a split of the same env")
+    torch.manual_seed(cfg.seed)
+    flow = TupleFlow.from_checkpoint(blob).to(device).eval()
+    for p in flow.parameters():
+        p.requires_grad_(False)
+    n, m = data.obs_dim, data.act_dim
+    D = 2 * n + m + 1
+    outputs = list(range(n + m, D)) if flow.adjacency is not None else list(range(D))
+    x = torch.as_tensor(data.tuples(), device=device)
+    s, a = x[:, :n], x[:, n:n + m]
+    U = batched(flow.encode, x)
+    U_tilde = batched(flow.encode, perturbed(s, a))
+    mapper = Mapper(D, outputs, cfg.hidden, cfg.activation).to(device)
+    world = FlowWorld(facts, flow, mapper)
+    run = RunDir(run_dir_for(out), asdict(cfg))
+    run.log(f"{len(x)} tuples; mapper predicts {len(outputs)} of {D} base coordinates")
+    out_idx = torch.as_tensor(outputs, device=device)
+
+    def loss_fn(rows: torch.Tensor) -> torch.Tensor:
+        pred = mapper.net(U_tilde[rows])
+        return (pred - U[rows][:, out_idx]).abs().sum(1).mean()
+
+    def on_epoch(epoch: int, loss: float) -> None:
+        run.metric({"epoch": epoch, "l1_base": loss})
+        bar.advance(1, f"L1 in base space {loss:9.4f}")
+
+    with progress("fit-mapper", cfg.epochs, cfg.quiet) as bar:
+        fit(loss_fn, mapper.parameters(), len(x), cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
+            cfg.seed, on_epoch, device)
+    mapper.eval()
+    errors = {"train": one_step_errors(world, data, cfg.error_rows, device)}
+    if test is not None:
+        errors["test"] = one_step_errors(world, test, cfg.error_rows, device)
+    quantiles = blob["logp_quantiles"]
+    key = str(cfg.logp_quantile)
+    if key in quantiles:
+        threshold = float(quantiles[key])
+    else:
+        ll = batched(flow.log_prob, x)
+        threshold = torch.quantile(ll[:1_000_000].double(), cfg.logp_quantile).item()
+    ckpt = {
+        **world.to_checkpoint(),
+        "start_states": torch.as_tensor(data.episode_starts()),
+        "logp_threshold": threshold,
+        "logp_quantile": cfg.logp_quantile,
+        "logp_quantiles": quantiles,
+        "one_step_errors": errors,
+        "graph": blob.get("graph"),
+        "data_sha256": blob["data_sha256"],
+        "provenance": provenance("fit-mapper", asdict(cfg), {"data": cfg.data, "flow": cfg.flow,
+                                                             **({"test": cfg.test} if cfg.test else {})}),
+    }
+    save_checkpoint(out, "world", ckpt)
+    for split, e in errors.items():
+        line = (f"{split:5s} one-step MAE  s': {e['s_next_mae']:.5f} (copy-state {e['copy_s_next_mae']:.5f})"
+                f"   r: {e['reward_mae']:.5f} (mean-reward {e['copy_reward_mae']:.5f})")
+        run.log(line)
+        if not cfg.quiet:
+            console.print(line)
+    res = FitMapperResult(out, errors, threshold)
+    run.finish({**asdict(res), "output": str(out)})
+    return res

@@ -1,0 +1,153 @@
+r"""World models: one batched interface ``step(s, a) -> (s', r, done, log_p)``.
+
+Every model (the causal flow of MOOD-CRL and each baseline) implements
+:meth:`WorldModel.predict`; :meth:`WorldModel.step` adds the env's termination rule
+applied to the predicted next state. :class:`ModelEnv` turns a world into a
+:class:`~mood_cli.rollouts.BatchEnv` (start states from the data, log-likelihood
+truncation, time limit), so the policy algorithms never know which model they run in.
+
+MOOD-CRL's prediction (paper eq. 1), with ``F`` the flow and ``G`` the base-space mapper:
+
+.. math:: \hat x = F^{-1}\big(G(F(s, a, s, 0))\big), \qquad \log p = \log p_F(\hat x)
+
+Because ``s`` and ``a`` have no parents among ``s'`` and ``r``, their base coordinates
+are equal in ``F(s, a, s', r)`` and ``F(s, a, s, 0)``; ``G`` predicts only the ``s'`` and
+``r`` coordinates and passes ``u_s, u_a`` through, so the inverse conditions on the true
+``s, a``. For a flow without that structure (no graph) ``G`` maps all coordinates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import torch
+from torch import Tensor, nn
+
+from .environments import terminated_by
+from .flows import TupleFlow
+from .policies import mlp
+from .rollouts import StepResult
+
+__all__ = ["WorldModel", "FlowWorld", "ModelEnv", "world_from_checkpoint", "WORLD_KINDS", "Mapper"]
+
+
+class WorldModel(nn.Module):
+    """Base class: subclasses implement :meth:`predict` and checkpoint (de)serialisation."""
+
+    kind: ClassVar[str] = "base"
+
+    def __init__(self, facts: dict[str, Any]) -> None:
+        super().__init__()
+        self.facts = dict(facts)  # env_id, obs_dim, act_dim, action bounds, termination, max_steps
+        self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
+
+    def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
+        raise NotImplementedError
+
+    @torch.no_grad()
+    def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        nxt, r, logp = self.predict(s, a)
+        return nxt, r, terminated_by(self.facts["termination"], nxt), logp
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+
+class Mapper(nn.Module):
+    """``G``: an MLP in base space from ``u~`` (all D coordinates) to the predicted coordinates."""
+
+    def __init__(self, features: int, outputs: Sequence[int], hidden: Sequence[int] = (512, 512, 512, 512),
+                 activation: str = "leaky_relu") -> None:
+        super().__init__()
+        self.config = {"features": features, "outputs": list(outputs), "hidden": list(hidden),
+                       "activation": activation}
+        self.register_buffer("outputs", torch.as_tensor(list(outputs), dtype=torch.long))
+        self.net = mlp(features, len(outputs), hidden, activation)
+
+    def forward(self, u_tilde: Tensor) -> Tensor:
+        """The full predicted base vector: ``u~`` with the output coordinates replaced by G's."""
+        u = u_tilde.clone()
+        u[:, self.outputs] = self.net(u_tilde)
+        return u
+
+
+def perturbed(s: Tensor, a: Tensor) -> Tensor:
+    """The perturbed tuple ``x~ = (s, a, s, 0)``."""
+    return torch.cat([s, a, s, torch.zeros_like(s[:, :1])], dim=1)
+
+
+class FlowWorld(WorldModel):
+    """MOOD-CRL (causal flow) and MOOD-RL (flow without graph): ``F^{-1}(G(F(s, a, s, 0)))``."""
+
+    kind = "flow"
+
+    def __init__(self, facts: dict[str, Any], flow: TupleFlow, mapper: Mapper) -> None:
+        super().__init__(facts)
+        self.flow, self.mapper = flow, mapper
+
+    def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        x_hat = self.flow.decode(self.mapper(self.flow.encode(perturbed(s, a))))
+        n, m = self.obs_dim, self.act_dim
+        nxt, r = x_hat[:, n + m:2 * n + m], x_hat[:, -1]
+        return nxt, r, self.flow.log_prob(x_hat)
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        return {"world_kind": self.kind, "facts": self.facts, **self.flow.to_checkpoint(),
+                "mapper_config": dict(self.mapper.config),
+                "mapper_state": {k: v.detach().cpu() for k, v in self.mapper.state_dict().items()}}
+
+    @classmethod
+    def from_checkpoint(cls, blob: dict[str, Any]) -> FlowWorld:
+        mapper = Mapper(**blob["mapper_config"])
+        mapper.load_state_dict(blob["mapper_state"])
+        return cls(blob["facts"], TupleFlow.from_checkpoint(blob), mapper)
+
+
+WORLD_KINDS: dict[str, type[WorldModel]] = {"flow": FlowWorld}
+
+
+def world_from_checkpoint(blob: dict[str, Any]) -> WorldModel:
+    """Rebuild any world model from its checkpoint dictionary (no flags needed)."""
+    return WORLD_KINDS[blob["world_kind"]].from_checkpoint(blob)
+
+
+class ModelEnv:
+    """A learned world as a :class:`~mood_cli.rollouts.BatchEnv`.
+
+    Episodes start from states drawn from the data set's episode starts. A step is
+    truncated (not terminated) when its log-likelihood is below ``threshold`` or when
+    the model returns a non-finite value; a non-finite prediction is replaced by the
+    current state and zero reward so it cannot poison the policy gradient.
+    """
+
+    def __init__(self, world: WorldModel, start_states: Tensor, threshold: float = float("-inf"),
+                 max_steps: int | None = None, device: torch.device | str = "cpu") -> None:
+        self.world = world.to(device).eval()
+        self.device = torch.device(device)
+        self.starts = start_states.float().to(device)
+        self.threshold = float(threshold)
+        self.obs_dim, self.act_dim = world.obs_dim, world.act_dim
+        self.action_low = torch.tensor(world.facts["action_low"], device=device)
+        self.action_high = torch.tensor(world.facts["action_high"], device=device)
+        self.max_steps = int(max_steps or world.facts["max_steps"])
+        self.state = torch.zeros(0, self.obs_dim, device=device)
+
+    def reset(self, n: int, seed: int) -> Tensor:
+        gen = torch.Generator().manual_seed(seed)
+        pick = torch.randint(len(self.starts), (n,), generator=gen).to(self.device)
+        self.state = self.starts[pick].clone()
+        return self.state.clone()
+
+    @torch.no_grad()
+    def step(self, idx: Tensor, actions: Tensor) -> StepResult:
+        s = self.state[idx]
+        nxt, r, done, logp = self.world.step(s, actions.to(self.device))
+        bad = ~(torch.isfinite(nxt).all(1) & torch.isfinite(r) & ~torch.isnan(logp))
+        nxt = torch.where(bad[:, None], s, nxt)
+        r = torch.where(bad, torch.zeros_like(r), r)
+        ood = bad | (logp < self.threshold)
+        done = done & ~bad
+        self.state[idx] = nxt
+        return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood & ~done, ood=ood & ~done)
