@@ -143,10 +143,12 @@ def fit_mapper(
     quiet: Quiet = False,
 ) -> None:
     """Train the base-space mapper G and write a world-model checkpoint."""
-    from .stages.fit_mapper import FitMapperConfig, run_fit_mapper
+    from .stages.fit_mapper import FitMapperConfig, format_errors, run_fit_mapper
     res = _run(lambda: run_fit_mapper(FitMapperConfig(
         str(data), str(flow), str(output), str(test) if test else None, epochs, _hidden(hidden), "leaky_relu",
         lr, weight_decay, batch_size, logp_quantile, seed=seed, device=device, quiet=quiet)))
+    for line in format_errors(res.errors):
+        console.print(line)
     console.print(f"wrote {res.output}: default log-likelihood threshold c = {res.logp_threshold:.3f}")
 
 
@@ -159,7 +161,7 @@ def train_policy(
     episodes: Annotated[int, typer.Option(help="Training episodes (paper: REINFORCE 5000).")] = 5000,
     seed: Seed = 0,
     lr: Annotated[float | None, typer.Option(help="Policy learning rate (default: the algorithm's).")] = None,
-    batch_episodes: Annotated[int, typer.Option(help="Episodes rolled out side by side.")] = 16,
+    batch_episodes: Annotated[int, typer.Option(help="Episodes rolled out side by side.")] = 64,
     eval_every: Annotated[int, typer.Option(help="Evaluate in the real env every N episodes.")] = 100,
     eval_episodes: Annotated[int, typer.Option(help="Real-env episodes per evaluation.")] = 10,
     logp_threshold: Annotated[float | None, typer.Option(help="Truncate a model episode when log p < c "

@@ -30,10 +30,10 @@ class CollectConfig:
     episodes: int
     output: str
     seed: int = 0
-    lr: float = 1e-3
+    lr: float = 3e-4
     gamma: float = 0.99
     batch_episodes: int = 16
-    episodes_per_update: int = 1
+    episodes_per_update: int = 16
     quiet: bool = False
 
 

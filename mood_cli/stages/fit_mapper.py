@@ -21,10 +21,10 @@ from ..environments import env_facts
 from ..errors import MoodError
 from ..fitting import batched, fit, resolve_device
 from ..flows import TupleFlow
-from ..runs import RunDir, console, progress, run_dir_for
+from ..runs import RunDir, progress, run_dir_for
 from ..world_models import FlowWorld, Mapper, WorldModel, perturbed
 
-__all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors"]
+__all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors"]
 
 
 @dataclass
@@ -71,6 +71,12 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
     return {"s_next_mae": (p_s2 - s2).abs().mean().item(), "reward_mae": (p_r - r).abs().mean().item(),
             "copy_s_next_mae": (s - s2).abs().mean().item(),
             "copy_reward_mae": (r - r.mean()).abs().mean().item(), "finite_fraction": fin, "rows": n}
+
+
+def format_errors(errors: dict[str, dict[str, float]]) -> list[str]:
+    """One line per split: the model's one-step MAE next to the copy-the-state baseline."""
+    return [f"{split:5s} one-step MAE  s': {e['s_next_mae']:.5f} (copy-state {e['copy_s_next_mae']:.5f})"
+            f"   r: {e['reward_mae']:.5f} (mean-reward {e['copy_reward_mae']:.5f})" for split, e in errors.items()]
 
 
 def world_facts(data: TransitionData, env_id: str | None) -> dict[str, Any]:
@@ -151,12 +157,8 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
                                                              **({"test": cfg.test} if cfg.test else {})}),
     }
     save_checkpoint(out, "world", ckpt)
-    for split, e in errors.items():
-        line = (f"{split:5s} one-step MAE  s': {e['s_next_mae']:.5f} (copy-state {e['copy_s_next_mae']:.5f})"
-                f"   r: {e['reward_mae']:.5f} (mean-reward {e['copy_reward_mae']:.5f})")
+    for line in format_errors(errors):
         run.log(line)
-        if not cfg.quiet:
-            console.print(line)
     res = FitMapperResult(out, errors, threshold)
     run.finish({**asdict(res), "output": str(out)})
     return res

@@ -1,0 +1,71 @@
+import math
+
+import torch
+
+from mood_cli.artifacts import load_checkpoint
+from mood_cli.environments import terminated_by
+from mood_cli.rollouts import rollout
+from mood_cli.world_models import FlowWorld, ModelEnv, perturbed, world_from_checkpoint
+
+
+def test_perturbed_tuple_is_s_a_s_zero():
+    s, a = torch.randn(5, 4), torch.randn(5, 1)
+    x = perturbed(s, a)
+    assert torch.equal(x[:, :4], s) and torch.equal(x[:, 4:5], a) and torch.equal(x[:, 5:9], s)
+    assert (x[:, 9] == 0).all()
+
+
+def test_world_rebuilds_from_checkpoint_and_conditions_on_true_state(ip_world):
+    blob = load_checkpoint(ip_world, "world")
+    world = world_from_checkpoint(blob)
+    assert isinstance(world, FlowWorld) and blob["facts"]["env_id"] == "InvertedPendulum-v5"
+    assert blob["mapper_config"]["outputs"] == list(range(5, 10))  # only s' and r are predicted
+    s = blob["start_states"][:8]
+    a = torch.zeros(8, 1)
+    with torch.no_grad():
+        u = world.mapper(world.flow.encode(perturbed(s, a)))
+        x_hat = world.flow.decode(u)
+    assert torch.allclose(x_hat[:, :4], s, atol=1e-3), "inverse must reproduce the true s"
+    nxt, r, done, logp = world.step(s, a)
+    assert nxt.shape == (8, 4) and r.shape == (8,) and done.dtype == torch.bool and logp.shape == (8,)
+
+
+def test_termination_rule_of_inverted_pendulum():
+    rule = [{"dims": [1], "low": -0.2, "high": 0.2}]
+    s = torch.tensor([[0.0, 0.1, 0, 0], [0.0, 0.25, 0, 0], [0.0, -0.3, 0, 0], [math.nan, 0, 0, 0]])
+    assert terminated_by(rule, s).tolist() == [False, True, True, True]
+
+
+class Wild(FlowWorld):
+    """A world whose predictions blow up, to exercise the safety net."""
+
+    def predict(self, s, a):
+        nxt, r, logp = super().predict(s, a)
+        return nxt * math.inf, r, logp
+
+
+def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
+    blob = load_checkpoint(ip_world, "world")
+    world = world_from_checkpoint(blob)
+    starts = blob["start_states"]
+
+    class Still:
+        def sample(self, obs, deterministic=False):
+            return torch.zeros(obs.shape[0], 1)
+
+        def to_env(self, raw):
+            return raw
+
+    # c = +inf: every first step is out of distribution -> truncated, never terminated
+    env = ModelEnv(world, starts, threshold=math.inf)
+    b = rollout(env, Still(), 6, seed=0)
+    assert b.lengths.tolist() == [1] * 6 and b.ood[0].all() and b.truncated[0].all() and not b.terminated.any()
+    # c = -inf: no truncation by log p; episodes end by termination or the time limit only
+    env = ModelEnv(world, starts, threshold=-math.inf, max_steps=20)
+    b = rollout(env, Still(), 6, seed=0)
+    assert not b.ood.any()
+    # non-finite predictions end the episode with zero reward and a finite state
+    wild = Wild(world.facts, world.flow, world.mapper)
+    b = rollout(ModelEnv(wild, starts, threshold=-math.inf), Still(), 4, seed=0)
+    assert b.lengths.tolist() == [1] * 4 and b.ood.all() and (b.rewards == 0).all()
+    assert torch.isfinite(b.next_obs).all()
