@@ -161,7 +161,7 @@ def train_policy(
     episodes: Annotated[int, typer.Option(help="Training episodes (paper: REINFORCE 5000).")] = 5000,
     seed: Seed = 0,
     lr: Annotated[float | None, typer.Option(help="Policy learning rate (default: the algorithm's).")] = None,
-    batch_episodes: Annotated[int, typer.Option(help="Episodes rolled out side by side.")] = 64,
+    batch_episodes: Annotated[int, typer.Option(help="Episodes rolled out side by side.")] = 50,
     eval_every: Annotated[int, typer.Option(help="Evaluate in the real env every N episodes.")] = 100,
     eval_episodes: Annotated[int, typer.Option(help="Real-env episodes per evaluation.")] = 10,
     logp_threshold: Annotated[float | None, typer.Option(help="Truncate a model episode when log p < c "

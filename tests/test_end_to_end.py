@@ -37,6 +37,10 @@ def test_pipeline_on_inverted_pendulum(tmp_path):
         cwd=tmp_path)
     run("evaluate", r / "policy.pt", "--env", "InvertedPendulum-v5", "--episodes", 3, "--json", r / "eval.json",
         cwd=tmp_path)
+    rep = run("report", r / "policy", "--data", r / "low.h5", "--random-episodes", 2, "-o", r / "report",
+              cwd=tmp_path)
+    assert "Random policy" in rep.stdout and "Best 10% of data" in rep.stdout and "MOOD-CRL (reinforce)" in rep.stdout
+    assert (r / "report" / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
 
     # every artifact is real and carries its provenance
     assert len(load_dataset(r / "medium.h5")) == 100

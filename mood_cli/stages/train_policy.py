@@ -35,7 +35,7 @@ class TrainPolicyConfig:
     episodes: int = 5000
     seed: int = 0
     lr: float | None = None
-    batch_episodes: int = 64
+    batch_episodes: int = 50
     eval_every: int = 100
     eval_episodes: int = 10
     logp_threshold: float | None = None
