@@ -127,29 +127,35 @@ def fit_flow(
 
 @app.command("fit-mapper")
 def fit_mapper(
-    data: Annotated[Path, typer.Argument(help="The data set the flow was fitted on.")],
-    flow: Annotated[Path, typer.Option(help="Flow checkpoint from `mood fit-flow`.")],
+    data: Annotated[Path, typer.Argument(help="Training data set (--kind flow: the flow's own).")],
+    flow: Annotated[Path | None, typer.Option(help="Flow checkpoint from `mood fit-flow` (--kind flow).")] = None,
+    kind: Annotated[str, typer.Option(help="flow (MOOD-CRL / MOOD-RL), mlp or mopo.")] = "flow",
     output: Output = Path("world.pt"),
     test: Annotated[Path | None, typer.Option(help="A second data set to report one-step errors on.")] = None,
-    epochs: Annotated[int, typer.Option(help="Passes over the data (paper: 1000).")] = 1000,
-    hidden: Annotated[str, typer.Option(help="Mapper layer sizes (paper: 512,512,512,512).")] = "512,512,512,512",
+    epochs: Annotated[int, typer.Option(help="Passes over the data (paper: 1000; mopo: the maximum).")] = 1000,
+    hidden: Annotated[str, typer.Option(help="Layer sizes of G or the MLP.")] = "512,512,512,512",
     lr: Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")] = 1e-4,
     weight_decay: Annotated[float, typer.Option(help="L2 weight regularisation.")] = 1e-5,
     batch_size: Annotated[int, typer.Option(help="Minibatch size.")] = 1024,
     logp_quantile: Annotated[float, typer.Option(help="Default truncation threshold c: this quantile of "
                                                       "the training tuples' log-likelihood.")] = 0.01,
+    mopo_arch: Annotated[str, typer.Option(help="MOPO ensemble: published (7 x 4x200 swish, 5 elites) or paper "
+                                                "(1 x 4x512 ELU).")] = "published",
+    mopo_penalty: Annotated[float, typer.Option(help="MOPO reward penalty lambda.")] = 1.0,
     seed: Seed = 0,
     device: Device = "cpu",
     quiet: Quiet = False,
 ) -> None:
-    """Train the base-space mapper G and write a world-model checkpoint."""
+    """Fit a world model (the flow's base-space mapper G, or the MLP / MOPO baseline) and write it."""
     from .stages.fit_mapper import FitMapperConfig, format_errors, run_fit_mapper
     res = _run(lambda: run_fit_mapper(FitMapperConfig(
-        str(data), str(flow), str(output), str(test) if test else None, epochs, _hidden(hidden), "leaky_relu",
-        lr, weight_decay, batch_size, logp_quantile, seed=seed, device=device, quiet=quiet)))
+        str(data), str(output), str(flow) if flow else None, kind, str(test) if test else None, epochs,
+        _hidden(hidden), "leaky_relu", lr, weight_decay, batch_size, logp_quantile, mopo_arch, mopo_penalty,
+        seed=seed, device=device, quiet=quiet)))
     for line in format_errors(res.errors):
         console.print(line)
-    console.print(f"wrote {res.output}: default log-likelihood threshold c = {res.logp_threshold:.3f}")
+    c = "none (no truncation)" if res.logp_threshold is None else f"{res.logp_threshold:.3f}"
+    console.print(f"wrote {res.output}: {res.kind} world, default log-likelihood threshold c = {c}")
 
 
 @app.command("train-policy")
@@ -157,24 +163,27 @@ def train_policy(
     output: Output = Path("policy.pt"),
     world: Annotated[Path | None, typer.Option(help="World checkpoint (offline training in the model).")] = None,
     env: Annotated[str | None, typer.Option(help="Train online in this real env instead (Online).")] = None,
-    algo: Annotated[str, typer.Option(help="Policy algorithm: reinforce.")] = "reinforce",
-    episodes: Annotated[int, typer.Option(help="Training episodes (paper: REINFORCE 5000).")] = 5000,
+    data: Annotated[Path | None, typer.Option(help="Data set for --algo optidice (model-free, offline).")] = None,
+    algo: Annotated[str, typer.Option(help="reinforce, ppo or optidice.")] = "reinforce",
+    episodes: Annotated[int, typer.Option(help="Training episodes (paper: REINFORCE 5000, PPO 3000).")] = 5000,
     seed: Seed = 0,
     lr: Annotated[float | None, typer.Option(help="Policy learning rate (default: the algorithm's).")] = None,
-    batch_episodes: Annotated[int, typer.Option(help="Episodes rolled out side by side.")] = 50,
+    batch_episodes: Annotated[int | None, typer.Option(help="Episodes per rollout batch (default: the "
+                                                            "algorithm's: REINFORCE 50, PPO 10).")] = None,
     eval_every: Annotated[int, typer.Option(help="Evaluate in the real env every N episodes.")] = 100,
     eval_episodes: Annotated[int, typer.Option(help="Real-env episodes per evaluation.")] = 10,
     logp_threshold: Annotated[float | None, typer.Option(help="Truncate a model episode when log p < c "
                                                               "(default: the world's stored c).")] = None,
     max_steps: Annotated[int | None, typer.Option(help="Model episode time limit (default: the env's).")] = None,
+    alpha: Annotated[float | None, typer.Option(help="OptiDICE's divergence weight (default 0.1).")] = None,
     device: Device = "cpu",
     quiet: Quiet = False,
 ) -> None:
-    """Train a policy inside a world model (or online in the real env)."""
+    """Train a policy inside a world model, online in the real env, or with OptiDICE from the data."""
     from .stages.train_policy import TrainPolicyConfig, run_train_policy
     res = _run(lambda: run_train_policy(TrainPolicyConfig(
-        str(output), str(world) if world else None, env, algo, episodes, seed, lr, batch_episodes, eval_every,
-        eval_episodes, logp_threshold, max_steps, device, quiet)))
+        str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
+        batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet)))
     console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:.1f} "
                   f"+- {res.final_real_se:.1f} (best {res.best_real_return:.1f})")
 

@@ -46,6 +46,10 @@ class WorldModel(nn.Module):
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
         raise NotImplementedError
 
+    def predict_mean(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The model's point prediction (no sampling, no reward penalty), for one-step errors."""
+        return self.predict(s, a)
+
     @torch.no_grad()
     def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         nxt, r, logp = self.predict(s, a)
@@ -110,6 +114,8 @@ WORLD_KINDS: dict[str, type[WorldModel]] = {"flow": FlowWorld}
 
 def world_from_checkpoint(blob: dict[str, Any]) -> WorldModel:
     """Rebuild any world model from its checkpoint dictionary (no flags needed)."""
+    from . import mlp_world, mopo  # noqa: F401  (they register their kinds)
+
     return WORLD_KINDS[blob["world_kind"]].from_checkpoint(blob)
 
 

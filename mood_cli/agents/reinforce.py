@@ -27,7 +27,7 @@ class ReinforceConfig:
     lr: float = 1e-4
     gamma: float = 0.99
     hidden: tuple[int, ...] = (64, 64)
-    batch_episodes: int = 16
+    batch_episodes: int = 50
     episodes_per_update: int = 1
     max_grad_norm: float = 10.0
 

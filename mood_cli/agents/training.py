@@ -11,11 +11,12 @@ import torch
 from ..errors import MoodError
 from ..policies import GaussianPolicy
 from ..rollouts import BatchEnv, EpisodeBatch, rollout
+from .ppo import PPO, PPOConfig
 from .reinforce import Reinforce, ReinforceConfig
 
 __all__ = ["TrainLoop", "make_agent", "ALGOS", "episode_seed"]
 
-ALGOS: dict[str, tuple[type, type]] = {"reinforce": (Reinforce, ReinforceConfig)}
+ALGOS: dict[str, tuple[type, type]] = {"reinforce": (Reinforce, ReinforceConfig), "ppo": (PPO, PPOConfig)}
 
 
 def episode_seed(seed: int, episode: int) -> int:

@@ -1,4 +1,7 @@
-r"""``mood fit-mapper``: train the base-space mapper G and write a self-contained world checkpoint.
+r"""``mood fit-mapper``: fit a world model and write a self-contained world checkpoint.
+
+``--kind flow`` (default) trains MOOD-CRL's base-space mapper G on a fitted flow;
+``--kind mlp`` and ``--kind mopo`` fit the baselines directly on the data.
 
 With ``U = F(x)`` and ``U~ = F(x~)`` computed once over the data (paper Algorithm 1),
 G minimises the L1 loss :math:`\| U - G(\tilde U) \|_1` over the coordinates it predicts
@@ -9,7 +12,8 @@ episode start states and the default log-likelihood threshold ``c``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +25,8 @@ from ..environments import env_facts
 from ..errors import MoodError
 from ..fitting import batched, fit, resolve_device
 from ..flows import TupleFlow
+from ..mlp_world import MLPWorld, mlp_targets
+from ..mopo import ARCHITECTURES, MopoWorld, fit_ensemble
 from ..runs import RunDir, progress, run_dir_for
 from ..world_models import FlowWorld, Mapper, WorldModel, perturbed
 
@@ -30,8 +36,9 @@ __all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_err
 @dataclass
 class FitMapperConfig:
     data: str
-    flow: str
     output: str
+    flow: str | None = None
+    kind: str = "flow"
     test: str | None = None
     epochs: int = 1000
     hidden: tuple[int, ...] = (512, 512, 512, 512)
@@ -40,6 +47,8 @@ class FitMapperConfig:
     weight_decay: float = 1e-5
     batch_size: int = 1024
     logp_quantile: float = 0.01
+    mopo_arch: str = "published"
+    mopo_penalty: float = 1.0
     error_rows: int = 20_000
     seed: int = 0
     device: str = "cpu"
@@ -50,7 +59,9 @@ class FitMapperConfig:
 class FitMapperResult:
     output: Path
     errors: dict[str, dict[str, float]]
-    logp_threshold: float
+    logp_threshold: float | None
+    kind: str = "flow"
+    fit_summary: dict[str, Any] = field(default_factory=dict)
 
 
 @torch.no_grad()
@@ -62,7 +73,7 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
     a = torch.as_tensor(data.actions, device=device)[idx]
     s2 = torch.as_tensor(data.next_observations, device=device)[idx]
     r = torch.as_tensor(data.rewards, device=device)[idx]
-    preds = [world.predict(s[i:i + 8192], a[i:i + 8192]) for i in range(0, n, 8192)]
+    preds = [world.predict_mean(s[i:i + 8192], a[i:i + 8192]) for i in range(0, n, 8192)]
     p_s2 = torch.cat([p[0] for p in preds])
     p_r = torch.cat([p[1] for p in preds])
     finite = torch.isfinite(p_s2).all(1) & torch.isfinite(p_r)
@@ -91,21 +102,65 @@ def world_facts(data: TransitionData, env_id: str | None) -> dict[str, Any]:
 
 
 def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
+    if cfg.kind not in BUILDERS:
+        raise MoodError(f"unknown --kind '{cfg.kind}': choose one of {', '.join(BUILDERS)}")
     if cfg.epochs < 1 or cfg.batch_size < 1:
         raise MoodError("--epochs and --batch-size must be at least 1")
-    out = check_output_path(cfg.output, [cfg.data, cfg.flow])
+    if (cfg.kind == "flow") != (cfg.flow is not None):
+        raise MoodError("--kind flow needs --flow FLOW.pt from `mood fit-flow`; --kind mlp and mopo take none")
+    out = check_output_path(cfg.output, [p for p in (cfg.data, cfg.flow) if p])
     device = resolve_device(cfg.device)
     data = load_dataset(cfg.data)
     test = load_dataset(cfg.test) if cfg.test else None
+    if test is not None and (test.obs_dim, test.act_dim) != (data.obs_dim, data.act_dim):
+        raise MoodError(f"--test {cfg.test} has {test.obs_dim}/{test.act_dim} state/action dimensions but "
+                        f"{cfg.data} has {data.obs_dim}/{data.act_dim}: use a split of the same env")
+    torch.manual_seed(cfg.seed)
+    run: RunDir | None = None
+
+    def open_run(message: str) -> RunDir:
+        nonlocal run
+        run = RunDir(run_dir_for(out), asdict(cfg))
+        run.log(message)
+        return run
+
+    world, extra = BUILDERS[cfg.kind](cfg, data, device, open_run)
+    assert run is not None
+    world.eval()
+    errors = {"train": one_step_errors(world, data, cfg.error_rows, device)}
+    if test is not None:
+        errors["test"] = one_step_errors(world, test, cfg.error_rows, device)
+    inputs = {k: v for k, v in (("data", cfg.data), ("flow", cfg.flow), ("test", cfg.test)) if v}
+    ckpt = {
+        **world.to_checkpoint(),
+        "start_states": torch.as_tensor(data.episode_starts()),
+        "logp_threshold": None,
+        "one_step_errors": errors,
+        "data_sha256": sha256_file(cfg.data),
+        **extra,
+        "provenance": provenance("fit-mapper", asdict(cfg), inputs),
+    }
+    save_checkpoint(out, "world", ckpt)
+    for line in format_errors(errors):
+        run.log(line)
+    res = FitMapperResult(out, errors, ckpt["logp_threshold"], cfg.kind, extra.get("fit_summary", {}))
+    run.finish({**asdict(res), "output": str(out)})
+    return res
+
+
+def _tensors(data: TransitionData, device: torch.device) -> tuple[torch.Tensor, ...]:
+    return tuple(torch.as_tensor(getattr(data, k), device=device)
+                 for k in ("observations", "actions", "next_observations", "rewards"))
+
+
+def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
+                     open_run: Callable[[str], RunDir]) -> tuple[WorldModel, dict[str, Any]]:
+    """MOOD-CRL / MOOD-RL: train G between F(x~) and F(x) (the flow stays fixed)."""
     blob = load_checkpoint(cfg.flow, "flow")
     if blob["data_sha256"] != sha256_file(cfg.data):
         raise MoodError(f"{cfg.flow} was fitted on another data set than {cfg.data}: fit the mapper on the "
                         "flow's own data (or refit the flow on this one)")
     facts = world_facts(data, blob.get("env_id"))
-    if test is not None and (test.obs_dim, test.act_dim) != (data.obs_dim, data.act_dim):
-        raise MoodError(f"--test {cfg.test} has {test.obs_dim}/{test.act_dim} state/action dimensions but "
-                        f"{cfg.data} has {data.obs_dim}/{data.act_dim}: use a split of the same env")
-    torch.manual_seed(cfg.seed)
     flow = TupleFlow.from_checkpoint(blob).to(device).eval()
     for p in flow.parameters():
         p.requires_grad_(False)
@@ -113,52 +168,79 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
     D = 2 * n + m + 1
     outputs = list(range(n + m, D)) if flow.adjacency is not None else list(range(D))
     x = torch.as_tensor(data.tuples(), device=device)
-    s, a = x[:, :n], x[:, n:n + m]
     U = batched(flow.encode, x)
-    U_tilde = batched(flow.encode, perturbed(s, a))
+    U_tilde = batched(flow.encode, perturbed(x[:, :n], x[:, n:n + m]))
     mapper = Mapper(D, outputs, cfg.hidden, cfg.activation).to(device)
-    world = FlowWorld(facts, flow, mapper)
-    run = RunDir(run_dir_for(out), asdict(cfg))
-    run.log(f"{len(x)} tuples; mapper predicts {len(outputs)} of {D} base coordinates")
+    run = open_run(f"{len(x)} tuples; mapper predicts {len(outputs)} of {D} base coordinates")
     out_idx = torch.as_tensor(outputs, device=device)
 
     def loss_fn(rows: torch.Tensor) -> torch.Tensor:
-        pred = mapper.net(U_tilde[rows])
-        return (pred - U[rows][:, out_idx]).abs().sum(1).mean()
+        return (mapper.net(U_tilde[rows]) - U[rows][:, out_idx]).abs().sum(1).mean()
 
-    def on_epoch(epoch: int, loss: float) -> None:
-        run.metric({"epoch": epoch, "l1_base": loss})
-        bar.advance(1, f"L1 in base space {loss:9.4f}")
-
-    with progress("fit-mapper", cfg.epochs, cfg.quiet) as bar:
-        fit(loss_fn, mapper.parameters(), len(x), cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
-            cfg.seed, on_epoch, device)
-    mapper.eval()
-    errors = {"train": one_step_errors(world, data, cfg.error_rows, device)}
-    if test is not None:
-        errors["test"] = one_step_errors(world, test, cfg.error_rows, device)
+    _fit_with_progress(cfg, run, "L1 in base space", loss_fn, mapper.parameters(), len(x), device)
     quantiles = blob["logp_quantiles"]
     key = str(cfg.logp_quantile)
     if key in quantiles:
         threshold = float(quantiles[key])
     else:
-        ll = batched(flow.log_prob, x)
-        threshold = torch.quantile(ll[:1_000_000].double(), cfg.logp_quantile).item()
-    ckpt = {
-        **world.to_checkpoint(),
-        "start_states": torch.as_tensor(data.episode_starts()),
-        "logp_threshold": threshold,
-        "logp_quantile": cfg.logp_quantile,
-        "logp_quantiles": quantiles,
-        "one_step_errors": errors,
-        "graph": blob.get("graph"),
-        "data_sha256": blob["data_sha256"],
-        "provenance": provenance("fit-mapper", asdict(cfg), {"data": cfg.data, "flow": cfg.flow,
-                                                             **({"test": cfg.test} if cfg.test else {})}),
-    }
-    save_checkpoint(out, "world", ckpt)
-    for line in format_errors(errors):
-        run.log(line)
-    res = FitMapperResult(out, errors, threshold)
-    run.finish({**asdict(res), "output": str(out)})
-    return res
+        threshold = torch.quantile(batched(flow.log_prob, x)[:1_000_000].double(), cfg.logp_quantile).item()
+    extra = {"logp_threshold": threshold, "logp_quantile": cfg.logp_quantile, "logp_quantiles": quantiles,
+             "graph": blob.get("graph")}
+    return FlowWorld(facts, flow, mapper), extra
+
+
+def build_mlp_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
+                    open_run: Callable[[str], RunDir]) -> tuple[WorldModel, dict[str, Any]]:
+    """The MLP baseline: L1 on standardised (s' - s, r)."""
+    facts = world_facts(data, None)
+    s, a, s2, r = _tensors(data, device)
+    inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r)
+    world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.statistics(inputs, targets)).to(device)
+    y = (targets - world.out_mean) / world.out_std
+    run = open_run(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
+
+    def loss_fn(rows: torch.Tensor) -> torch.Tensor:
+        return (world.standardized_output(s[rows], a[rows]) - y[rows]).abs().sum(1).mean()
+
+    _fit_with_progress(cfg, run, "L1 standardised", loss_fn, world.net.parameters(), len(s), device)
+    return world, {}
+
+
+def build_mopo_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
+                     open_run: Callable[[str], RunDir]) -> tuple[WorldModel, dict[str, Any]]:
+    """MOPO: Gaussian ensemble with holdout early stopping; ``--epochs`` is the maximum."""
+    if cfg.mopo_arch not in ARCHITECTURES:
+        raise MoodError(f"unknown --mopo-arch '{cfg.mopo_arch}': choose one of {', '.join(ARCHITECTURES)}")
+    facts = world_facts(data, None)
+    s, a, s2, r = _tensors(data, device)
+    world = MopoWorld(facts, cfg.mopo_arch, cfg.mopo_penalty).to(device)
+    run = open_run(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty}")
+
+    def on_epoch(epoch: int, loss: float, mse: list[float]) -> None:
+        run.metric({"epoch": epoch, "nll": loss, "holdout_mse_mean": sum(mse) / len(mse),
+                    "holdout_mse_min": min(mse)})
+        bar.advance(1, f"NLL {loss:8.4f} holdout MSE {sum(mse) / len(mse):8.5f}")
+
+    with progress("fit-mapper mopo", cfg.epochs, cfg.quiet) as bar:
+        summary = fit_ensemble(world, s, a, s2, r, cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
+                               cfg.seed, on_epoch)
+    run.log(f"ensemble stopped after {summary['epochs']} epochs; holdout MSE {summary['holdout_mse']}; "
+            f"elites {summary['elites']}")
+    return world, {"fit_summary": summary}
+
+
+def _fit_with_progress(cfg: FitMapperConfig, run: RunDir, label: str,
+                       loss_fn: Callable[[torch.Tensor], torch.Tensor], params: Any, n_rows: int,
+                       device: torch.device) -> None:
+    def on_epoch(epoch: int, loss: float) -> None:
+        run.metric({"epoch": epoch, "loss": loss})
+        bar.advance(1, f"{label} {loss:9.4f}")
+
+    with progress(f"fit-mapper {cfg.kind}", cfg.epochs, cfg.quiet) as bar:
+        fit(loss_fn, params, n_rows, cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay, cfg.seed, on_epoch,
+            device)
+
+
+BUILDERS: dict[str, Callable[..., tuple[WorldModel, dict[str, Any]]]] = {
+    "flow": build_flow_world, "mlp": build_mlp_world, "mopo": build_mopo_world,
+}

@@ -1,29 +1,38 @@
-"""``mood train-policy``: train a policy inside a world model (offline) or in the real env (Online).
+"""``mood train-policy``: train a policy in a world model (offline), in the real env (Online), or
+from the data alone (OptiDICE).
 
 Every ``eval_every`` episodes the policy is run in the real env, for evaluation only,
-and a row goes to ``metrics.csv``: episodes, model return (mean over the training
-episodes since the last row), episode length, OOD-truncation rate, real return and
-its standard error. The policy checkpoint holds everything the policy needs to act.
+and a row goes to ``metrics.csv``: episodes, real return and its standard error, and,
+for the rollout algorithms, the mean model return, episode length, OOD-truncation rate and
+termination rate over the training episodes since the last row. For OptiDICE one
+"episode" is ``steps_per_episode`` gradient steps (default 10), so its curve shares the
+x-axis. The policy checkpoint holds everything the policy needs to act.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 
-from ..agents import TrainLoop, make_agent
+from ..agents import ALGOS, TrainLoop, make_agent
+from ..agents.optidice import OptiDICE, OptiDICEConfig
 from ..artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint
-from ..environments import RealEnv, env_spec
+from ..datasets import load_dataset
+from ..environments import RealEnv, env_facts
 from ..errors import MoodError
 from ..evaluation import evaluate_policy
 from ..fitting import resolve_device
+from ..policies import GaussianPolicy
 from ..rollouts import EpisodeBatch
 from ..runs import RunDir, progress, run_dir_for
 from ..world_models import ModelEnv, world_from_checkpoint
 
-__all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label"]
+__all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS"]
+
+ALL_ALGOS = (*ALGOS, "optidice")
 
 
 @dataclass
@@ -31,15 +40,17 @@ class TrainPolicyConfig:
     output: str
     world: str | None = None
     env: str | None = None
+    data: str | None = None
     algo: str = "reinforce"
     episodes: int = 5000
     seed: int = 0
     lr: float | None = None
-    batch_episodes: int = 50
+    batch_episodes: int | None = None
     eval_every: int = 100
     eval_episodes: int = 10
     logp_threshold: float | None = None
     max_steps: int | None = None
+    alpha: float | None = None
     device: str = "cpu"
     quiet: bool = False
 
@@ -53,8 +64,10 @@ class TrainPolicyResult:
     method: str
 
 
-def method_label(world_blob: dict | None) -> str:
-    """The name a run carries in tables: Online, MOOD-CRL, MOOD-RL, ..."""
+def method_label(world_blob: dict | None, algo: str) -> str:
+    """The name a run carries in tables: Online, MOOD-CRL, MOOD-RL, MLP, MOPO, OptiDICE."""
+    if algo == "optidice":
+        return "OptiDICE"
     if world_blob is None:
         return "Online"
     if world_blob["world_kind"] == "flow":
@@ -62,76 +75,114 @@ def method_label(world_blob: dict | None) -> str:
     return world_blob["world_kind"].upper()
 
 
-def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
-    if (cfg.world is None) == (cfg.env is None):
-        raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online)")
-    if cfg.episodes < 1 or cfg.eval_every < 1 or cfg.eval_episodes < 1 or cfg.batch_episodes < 1:
+def _check(cfg: TrainPolicyConfig) -> None:
+    if cfg.algo not in ALL_ALGOS:
+        raise MoodError(f"unknown --algo '{cfg.algo}': choose one of {', '.join(ALL_ALGOS)}")
+    if cfg.algo == "optidice":
+        if cfg.data is None or cfg.world or cfg.env:
+            raise MoodError("--algo optidice learns from the data alone: give --data DATA.h5 and no --world/--env")
+    elif (cfg.world is None) == (cfg.env is None) or cfg.data:
+        raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
+                        "--data is for --algo optidice")
+    if cfg.episodes < 1 or cfg.eval_every < 1 or cfg.eval_episodes < 1 or (cfg.batch_episodes or 1) < 1:
         raise MoodError("--episodes, --eval-every, --eval-episodes and --batch-episodes must be at least 1")
-    out = check_output_path(cfg.output, [p for p in (cfg.world,) if p])
+
+
+class Evaluator:
+    """Real-env evaluation every ``eval_every`` episodes, written as one metrics row each."""
+
+    def __init__(self, cfg: TrainPolicyConfig, env_id: str, run: RunDir, policy: GaussianPolicy,
+                 device: torch.device) -> None:
+        self.cfg, self.run, self.policy, self.device = cfg, run, policy, device
+        self.env = RealEnv(env_id, cfg.eval_episodes)
+        self.window: list[EpisodeBatch] = []
+        self.history: list[tuple[int, float, float]] = []
+        self.next_eval = cfg.eval_every
+
+    def due(self, done: int) -> bool:
+        return done >= self.next_eval or done == self.cfg.episodes
+
+    def __call__(self, done: int, extra: dict[str, float] | None = None) -> str:
+        ev = evaluate_policy(self.env, self.policy.to("cpu"), self.cfg.eval_episodes, seed=self.cfg.seed)
+        self.policy.to(self.device)
+        row: dict[str, Any] = {"episodes": done, "real_return": ev.mean, "real_return_se": ev.se}
+        w, n_ep = self.window, sum(b.n for b in self.window)
+        if self.cfg.algo != "optidice":
+            nan = float("nan")
+            row.update({
+                "model_return": sum(float(b.returns.sum()) for b in w) / n_ep if n_ep else nan,
+                "model_length": sum(float(b.lengths.sum()) for b in w) / n_ep if n_ep else nan,
+                "truncation_rate": sum(float(b.ood.any(0).sum()) for b in w) / n_ep if n_ep else nan,
+                "termination_rate": sum(float(b.terminated.any(0).sum()) for b in w) / n_ep if n_ep else nan,
+            })
+        row.update(extra or {})
+        self.run.metric(row)
+        self.history.append((done, ev.mean, ev.se))
+        self.window.clear()
+        while self.next_eval <= done:
+            self.next_eval += self.cfg.eval_every
+        return f"real {ev.mean:7.1f}" + (f" model {row['model_return']:7.1f}" if "model_return" in row else "")
+
+
+def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
+    _check(cfg)
+    out = check_output_path(cfg.output, [p for p in (cfg.world, cfg.data) if p])
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     blob = load_checkpoint(cfg.world, "world") if cfg.world else None
-    if blob is not None:
-        world = world_from_checkpoint(blob)
-        env_id = blob["facts"]["env_id"]
-        threshold = cfg.logp_threshold if cfg.logp_threshold is not None else blob.get("logp_threshold")
-        train_env = ModelEnv(world, blob["start_states"], float("-inf") if threshold is None else threshold,
-                             cfg.max_steps, device)
+    overrides = {"lr": cfg.lr, "batch_episodes": cfg.batch_episodes, "alpha": cfg.alpha}
+    threshold = None
+    if cfg.algo == "optidice":
+        data = load_dataset(cfg.data)
+        if not data.env_id:
+            raise MoodError(f"{cfg.data} names no env id, so the policy cannot be evaluated: re-collect it")
+        env_id = data.env_id
+        facts = env_facts(env_id)
+        policy = GaussianPolicy(facts["obs_dim"], facts["act_dim"], facts["action_low"], facts["action_high"])
+        ocfg = OptiDICEConfig(**{k: v for k, v in overrides.items() if v is not None})
+        agent: Any = OptiDICE(policy.to(device), data, ocfg, device)
+        train_env = None
     else:
-        env_id = cfg.env
-        env_spec(env_id)
-        threshold = None
-        train_env = RealEnv(env_id, cfg.batch_episodes)
-    eval_env = RealEnv(env_id, cfg.eval_episodes)
-    agent = make_agent(cfg.algo, train_env, {"lr": cfg.lr, "batch_episodes": cfg.batch_episodes})
-    agent.policy.to(device)
-    method = method_label(blob)
-    run = RunDir(run_dir_for(out), {**asdict(cfg), "method": method, "env_id": env_id,
-                                    "logp_threshold_used": threshold})
-    window: list[EpisodeBatch] = []
-    history: list[tuple[int, float, float]] = []
-
-    def evaluate(done: int) -> None:
-        policy_cpu = agent.policy.to("cpu")
-        ev = evaluate_policy(eval_env, policy_cpu, cfg.eval_episodes, seed=cfg.seed)
-        agent.policy.to(device)
-        n_ep = sum(b.n for b in window)
-        row = {"episodes": done, "real_return": ev.mean, "real_return_se": ev.se}
-        if window:
-            row.update({
-                "model_return": sum(float(b.returns.sum()) for b in window) / n_ep,
-                "model_length": sum(float(b.lengths.sum()) for b in window) / n_ep,
-                "truncation_rate": sum(float(b.ood.any(0).sum()) for b in window) / n_ep,
-                "termination_rate": sum(float(b.terminated.any(0).sum()) for b in window) / n_ep,
-            })
+        if blob is not None:
+            world = world_from_checkpoint(blob)
+            env_id = blob["facts"]["env_id"]
+            threshold = cfg.logp_threshold if cfg.logp_threshold is not None else blob.get("logp_threshold")
+            c = float("-inf") if threshold is None else threshold
+            train_env: Any = ModelEnv(world, blob["start_states"], c, cfg.max_steps, device)
         else:
-            row.update({"model_return": float("nan"), "model_length": float("nan"),
-                        "truncation_rate": float("nan"), "termination_rate": float("nan")})
-        run.metric(row)
-        history.append((done, ev.mean, ev.se))
-        window.clear()
-        bar.advance(0, f"real {ev.mean:7.1f} model {row['model_return']:7.1f}")
-
-    next_eval = [cfg.eval_every]
-
-    def on_batch(done: int, batch: EpisodeBatch, stats: dict[str, float]) -> None:
-        window.append(batch)
-        bar.advance(batch.n)
-        if done >= next_eval[0] or done == cfg.episodes:
-            evaluate(done)
-            while next_eval[0] <= done:
-                next_eval[0] += cfg.eval_every
+            env_id = cfg.env
+            train_env = RealEnv(env_id, 1)
+        agent = make_agent(cfg.algo, train_env, overrides)
+        agent.policy.to(device)
+    method = method_label(blob, cfg.algo)
+    run = RunDir(run_dir_for(out), {**asdict(cfg), "method": method, "env_id": env_id,
+                                    "logp_threshold_used": threshold, "algo_config": asdict(agent.config)})
+    evaluate = Evaluator(cfg, env_id, run, agent.policy, device)
 
     with progress(f"train-policy {method} {cfg.algo}", cfg.episodes, cfg.quiet) as bar:
-        evaluate(0)
-        TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(on_batch)
-    eval_env.close()
+        bar.advance(0, evaluate(0, dict.fromkeys(getattr(agent, "stat_keys", ()), float("nan"))))
+        if train_env is None:
+            gen = torch.Generator().manual_seed(cfg.seed)
+            done = 0
+            while done < cfg.episodes:
+                n = min(agent.config.batch_episodes, cfg.episodes - done)
+                stats = agent.train(n * agent.config.steps_per_episode, gen)
+                done += n
+                bar.advance(n, evaluate(done, stats) if evaluate.due(done) else None)
+        else:
+            def on_batch(done: int, batch: EpisodeBatch, stats: dict[str, float]) -> None:
+                evaluate.window.append(batch)
+                bar.advance(batch.n, evaluate(done) if evaluate.due(done) else None)
+
+            TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(on_batch)
+    evaluate.env.close()
     policy = agent.policy.to("cpu")
-    final = history[-1]
+    final = evaluate.history[-1]
     ckpt = {**policy.to_checkpoint(), "env_id": env_id, "algo": cfg.algo, "method": method,
             "final_eval": {"episodes": final[0], "mean": final[1], "se": final[2]},
-            "provenance": provenance("train-policy", asdict(cfg), {"world": cfg.world} if cfg.world else {})}
+            "provenance": provenance("train-policy", asdict(cfg),
+                                     {k: v for k, v in (("world", cfg.world), ("data", cfg.data)) if v})}
     save_checkpoint(out, "policy", ckpt)
-    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in history), method)
+    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in evaluate.history), method)
     run.finish({**asdict(res), "output": str(out)})
     return res

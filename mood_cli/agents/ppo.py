@@ -1,0 +1,102 @@
+r"""PPO (Schulman et al. 2017) on batches of whole episodes, readable top to bottom.
+
+Per update: roll out ``batch_episodes`` episodes, compute GAE(gamma, lambda) advantages
+with :math:`\delta_t = r_t + \gamma (1 - \text{term}_t) V(s_{t+1}) - V(s_t)`, so a
+truncated episode (time limit or the model's OOD truncation) bootstraps from the value of
+its last state while a terminated one does not. Then ``epochs`` passes of minibatch SGD on
+
+.. math:: L = -\min(\rho A, \text{clip}(\rho, 1 - \epsilon, 1 + \epsilon) A) + (V - \hat R)^2
+
+with the advantages standardised per minibatch, separate Adam optimisers for the policy
+and the critic (the paper: 1e-4 and 3e-3), and the global gradient norm clipped to 0.5.
+The critic reads the policy's observation normaliser, which is saved with the policy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from ..policies import GaussianPolicy, mlp
+from ..rollouts import EpisodeBatch
+
+__all__ = ["PPOConfig", "PPO", "gae"]
+
+
+@dataclass
+class PPOConfig:
+    lr: float = 1e-4
+    critic_lr: float = 3e-3
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    epochs: int = 2
+    minibatch_size: int = 256
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (64, 64)
+    batch_episodes: int = 10
+
+
+def gae(rewards: Tensor, values: Tensor, next_values: Tensor, terminated: Tensor, mask: Tensor,
+        gamma: float, lam: float) -> Tensor:
+    """Generalised advantage estimates for padded (T, N) episodes."""
+    adv = torch.zeros_like(rewards)
+    running = torch.zeros_like(rewards[0])
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        delta = rewards[t] + gamma * (~terminated[t]) * next_values[t] - values[t]
+        # the next step of the same episode exists only where mask[t + 1]
+        cont = mask[t + 1] if t + 1 < rewards.shape[0] else torch.zeros_like(mask[t])
+        running = (delta + gamma * lam * cont * running) * mask[t]
+        adv[t] = running
+    return adv
+
+
+class PPO:
+    """Clipped-surrogate PPO with a separate (64, 64) critic."""
+
+    name = "ppo"
+
+    def __init__(self, policy: GaussianPolicy, config: PPOConfig) -> None:
+        self.policy, self.config = policy, config
+        self.critic = mlp(policy.config["obs_dim"], 1, config.hidden, "tanh", out_gain=1.0)
+        self.opt = torch.optim.Adam(policy.parameters(), lr=config.lr, eps=1e-5)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, eps=1e-5)
+
+    def value(self, obs: Tensor) -> Tensor:
+        return self.critic(self.policy.norm(obs)).squeeze(-1)
+
+    def update(self, batch: EpisodeBatch) -> dict[str, float]:
+        cfg = self.config
+        self.critic.to(batch.obs.device)
+        self.policy.norm.update(batch.episode_major(batch.obs))
+        with torch.no_grad():
+            values, next_values = self.value(batch.obs), self.value(batch.next_obs)
+            adv = gae(batch.rewards, values, next_values, batch.terminated, batch.mask, cfg.gamma, cfg.gae_lambda)
+            returns = adv + values
+            obs, raw = batch.obs[batch.mask], batch.raw_actions[batch.mask]
+            old_logp = self.policy.log_prob(obs, raw)
+            adv, returns = adv[batch.mask], returns[batch.mask]
+        n = obs.shape[0]
+        stats = {"policy_loss": 0.0, "value_loss": 0.0, "clip_fraction": 0.0}
+        steps = 0
+        for _ in range(cfg.epochs):
+            for idx in torch.randperm(n, device=obs.device).split(cfg.minibatch_size):
+                a = adv[idx]
+                a = (a - a.mean()) / (a.std(unbiased=False) + 1e-8) if len(idx) > 1 else a * 0
+                ratio = torch.exp(self.policy.log_prob(obs[idx], raw[idx]) - old_logp[idx])
+                policy_loss = -torch.min(ratio * a, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * a).mean()
+                value_loss = 0.5 * ((self.value(obs[idx]) - returns[idx]) ** 2).mean()
+                self.opt.zero_grad()
+                self.critic_opt.zero_grad()
+                (policy_loss + value_loss).backward()
+                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm)
+                self.opt.step()
+                self.critic_opt.step()
+                stats["policy_loss"] += policy_loss.item()
+                stats["value_loss"] += value_loss.item()
+                stats["clip_fraction"] += ((ratio - 1).abs() > cfg.clip).float().mean().item()
+                steps += 1
+        return {k: v / max(steps, 1) for k, v in stats.items()}

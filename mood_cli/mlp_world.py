@@ -1,0 +1,71 @@
+r"""The MLP baseline world: a network that maps (s, a) straight to (s' - s, r).
+
+Inputs and targets are standardised with the training data's statistics; the loss is
+L1 on the standardised targets (as the mapper G of MOOD-CRL), and the network is the
+paper's (512, 512, 512, 512) with LeakyReLU. It has no density, so ``log_p = +inf``:
+an MLP world never truncates an episode as out of distribution.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from .flows import standardization
+from .policies import mlp
+from .world_models import WORLD_KINDS, WorldModel
+
+__all__ = ["MLPWorld", "mlp_targets"]
+
+
+def mlp_targets(s: Tensor, s_next: Tensor, r: Tensor) -> Tensor:
+    """The regression target ``(s' - s, r)``."""
+    return torch.cat([s_next - s, r[:, None]], dim=1)
+
+
+class MLPWorld(WorldModel):
+    """``(s', r) = (s, 0) + unstandardise(net(standardise(s, a)))``."""
+
+    kind = "mlp"
+
+    def __init__(self, facts: dict[str, Any], hidden: Sequence[int] = (512, 512, 512, 512),
+                 activation: str = "leaky_relu", stats: dict[str, Tensor] | None = None) -> None:
+        super().__init__(facts)
+        n, m = self.obs_dim, self.act_dim
+        self.config = {"hidden": list(hidden), "activation": activation}
+        self.net = mlp(n + m, n + 1, hidden, activation)
+        for k, size in (("in_mean", n + m), ("out_mean", n + 1)):
+            self.register_buffer(k, torch.zeros(size))
+            self.register_buffer(k.replace("mean", "std"), torch.ones(size))
+        if stats is not None:
+            for k, v in stats.items():
+                getattr(self, k).copy_(v)
+
+    @staticmethod
+    def statistics(inputs: Tensor, targets: Tensor) -> dict[str, Tensor]:
+        (im, isd), (om, osd) = standardization(inputs), standardization(targets)
+        return {"in_mean": im, "in_std": isd, "out_mean": om, "out_std": osd}
+
+    def standardized_output(self, s: Tensor, a: Tensor) -> Tensor:
+        return self.net((torch.cat([s, a], dim=1) - self.in_mean) / self.in_std)
+
+    def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        out = self.standardized_output(s, a) * self.out_std + self.out_mean
+        logp = torch.full((s.shape[0],), float("inf"), device=s.device)
+        return s + out[:, :-1], out[:, -1], logp
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        return {"world_kind": self.kind, "facts": self.facts, "mlp_config": dict(self.config),
+                "mlp_state": {k: v.detach().cpu() for k, v in self.state_dict().items()}}
+
+    @classmethod
+    def from_checkpoint(cls, blob: dict[str, Any]) -> MLPWorld:
+        world = cls(blob["facts"], **blob["mlp_config"])
+        world.load_state_dict(blob["mlp_state"])
+        return world
+
+
+WORLD_KINDS["mlp"] = MLPWorld
