@@ -79,6 +79,30 @@ class TupleFlow(nn.Module):
         """``x = F^{-1}(u)``: base to data space."""
         return self.flow().transform.inv(u) * self.std + self.mean
 
+    def encode_trace(self, x: Tensor) -> tuple[Tensor, list[Tensor]]:
+        """``u = F(x)`` and the input of every layer (``z_0 = standardised x, z_1, ...``)."""
+        z = self.standardize(x)
+        trace = []
+        for t in self.flow().transform.transforms:
+            trace.append(z)
+            z = t(z)
+        return z, trace
+
+    def decode_near(self, u: Tensor, trace: list[Tensor], passes: int) -> Tensor:
+        """``F^{-1}(u)`` started from a known point: each layer's inverse begins at ``trace``'s input.
+
+        When the trace came from a tuple that agrees with the answer on a set of variables
+        closed under parents (the s and a of ``F(s, a, s, 0)``), only the remaining
+        variables' generations need solving: ``passes`` of them instead of the whole DAG's.
+        """
+        y = u
+        for t, start in zip(reversed(self.flow().transform.transforms), reversed(trace), strict=True):
+            x = start
+            for _ in range(passes):
+                x = t.meta(x).inv(y)
+            y = x
+        return y * self.std + self.mean
+
     def log_prob_standardized(self, z: Tensor) -> Tensor:
         return self.flow().log_prob(z)
 

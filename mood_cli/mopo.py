@@ -109,9 +109,11 @@ class MopoWorld(WorldModel):
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         mean, logvar = self.ensemble(self.standardize_input(s, a))
         mean, std = mean[self.elites], torch.exp(0.5 * logvar[self.elites])  # (K, B, n + 1)
-        pick = torch.randint(len(self.elites), (s.shape[0],), device=s.device)
+        gen = self.generator
+        pick = torch.randint(len(self.elites), (s.shape[0],), device=s.device, generator=gen)
         rows = torch.arange(s.shape[0], device=s.device)
-        sample = mean[pick, rows] + std[pick, rows] * torch.randn_like(mean[0])
+        eps = torch.randn(mean[0].shape, device=s.device, generator=gen)
+        sample = mean[pick, rows] + std[pick, rows] * eps
         out = sample * self.out_std + self.out_mean
         uncertainty = (std * self.out_std).norm(dim=-1).amax(0)
         reward = out[:, -1] - self.penalty * uncertainty

@@ -26,6 +26,7 @@ class StepResult:
     terminated: Tensor
     truncated: Tensor
     ood: Tensor | None = None  # truncated because the model's log-likelihood fell below c
+    log_p: Tensor | None = None  # the model's log-likelihood of the step (world models only)
 
 
 class BatchEnv(Protocol):

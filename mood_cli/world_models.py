@@ -39,6 +39,7 @@ class WorldModel(nn.Module):
 
     def __init__(self, facts: dict[str, Any]) -> None:
         super().__init__()
+        self.generator: torch.Generator | None = None  # for sampling models; set by the env on reset
         self.facts = dict(facts)  # env_id, obs_dim, act_dim, action bounds, termination, max_steps
         self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
 
@@ -82,6 +83,19 @@ def perturbed(s: Tensor, a: Tensor) -> Tensor:
     return torch.cat([s, a, s, torch.zeros_like(s[:, :1])], dim=1)
 
 
+def output_generations(adjacency: Tensor, first: int) -> int:
+    """Topological generations of the sub-DAG on variables ``first..D-1`` (the s' and r block)."""
+    A = adjacency[first:, first:].clone()
+    A.fill_diagonal_(False)
+    remaining = torch.ones(len(A), dtype=torch.bool)
+    gens = 0
+    while remaining.any():
+        ready = remaining & ~(A[:, remaining].any(1))
+        remaining &= ~ready
+        gens += 1
+    return gens
+
+
 class FlowWorld(WorldModel):
     """MOOD-CRL (causal flow) and MOOD-RL (flow without graph): ``F^{-1}(G(F(s, a, s, 0)))``."""
 
@@ -90,10 +104,17 @@ class FlowWorld(WorldModel):
     def __init__(self, facts: dict[str, Any], flow: TupleFlow, mapper: Mapper) -> None:
         super().__init__(facts)
         self.flow, self.mapper = flow, mapper
+        n, m = self.obs_dim, self.act_dim
+        # With pass-through of u_s, u_a, the inverse only solves the generations of the (s', r) block.
+        self.passes = output_generations(flow.adjacency, n + m) if flow.adjacency is not None else None
 
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        x_hat = self.flow.decode(self.mapper(self.flow.encode(perturbed(s, a))))
         n, m = self.obs_dim, self.act_dim
+        if self.passes is not None and len(self.mapper.config["outputs"]) == self.flow.config["features"] - n - m:
+            u_tilde, trace = self.flow.encode_trace(perturbed(s, a))
+            x_hat = self.flow.decode_near(self.mapper(u_tilde), trace, self.passes)
+        else:
+            x_hat = self.flow.decode(self.mapper(self.flow.encode(perturbed(s, a))))
         nxt, r = x_hat[:, n + m:2 * n + m], x_hat[:, -1]
         return nxt, r, self.flow.log_prob(x_hat)
 
@@ -143,6 +164,7 @@ class ModelEnv:
     def reset(self, n: int, seed: int) -> Tensor:
         gen = torch.Generator().manual_seed(seed)
         pick = torch.randint(len(self.starts), (n,), generator=gen).to(self.device)
+        self.world.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.state = self.starts[pick].clone()
         return self.state.clone()
 
@@ -156,4 +178,4 @@ class ModelEnv:
         ood = bad | (logp < self.threshold)
         done = done & ~bad
         self.state[idx] = nxt
-        return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood & ~done, ood=ood & ~done)
+        return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood & ~done, ood=ood & ~done, log_p=logp)

@@ -69,3 +69,15 @@ def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
     b = rollout(ModelEnv(wild, starts, threshold=-math.inf), Still(), 4, seed=0)
     assert b.lengths.tolist() == [1] * 4 and b.ood.all() and (b.rewards == 0).all()
     assert torch.isfinite(b.next_obs).all()
+
+
+def test_fast_inverse_matches_the_full_inverse(ip_world):
+    """Starting each layer's inverse at F(s, a, s, 0)'s trace needs only the (s', r) generations."""
+    blob = load_checkpoint(ip_world, "world")
+    world = world_from_checkpoint(blob)
+    assert world.passes == 2 and world.flow.passes == 4  # next states, then reward; vs the whole DAG
+    s, a = blob["start_states"][:32], torch.rand(32, 1) * 6 - 3
+    with torch.no_grad():
+        full = world.flow.decode(world.mapper(world.flow.encode(perturbed(s, a))))
+        nxt, r, _ = world.predict(s, a)
+    assert torch.allclose(nxt, full[:, 5:9], atol=1e-5) and torch.allclose(r, full[:, 9], atol=1e-5)

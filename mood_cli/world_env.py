@@ -1,0 +1,72 @@
+"""Any world checkpoint as a standard gymnasium environment, ``mood/World-v0``.
+
+Example:
+    >>> import gymnasium, mood_cli
+    >>> env = gymnasium.make("mood/World-v0", world="runs/ip/world.pt")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+
+``terminated`` is the env's own termination rule applied to the predicted next state;
+``truncated`` is set when the step's log-likelihood is below the threshold ``c`` (or the
+model returned a non-finite value), or at the time limit. ``info["log_p"]`` holds the
+log-likelihood (``inf`` for models without a density). It vectorises with
+``gymnasium.make_vec("mood/World-v0", num_envs=8, world=...)``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from .artifacts import load_checkpoint
+from .world_models import ModelEnv, world_from_checkpoint
+
+__all__ = ["WorldEnv", "ENV_ID"]
+
+ENV_ID = "mood/World-v0"
+
+
+class WorldEnv(gym.Env):
+    """One episode at a time in a learned world model (the batched :class:`ModelEnv` with n = 1)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, world: str | Path, logp_threshold: float | None = None,
+                 max_episode_steps: int | None = None, device: str = "cpu") -> None:
+        blob = load_checkpoint(world, "world")
+        model = world_from_checkpoint(blob)
+        c = logp_threshold if logp_threshold is not None else blob.get("logp_threshold")
+        self.model_env = ModelEnv(model, blob["start_states"], float("-inf") if c is None else c,
+                                  max_episode_steps, device)
+        facts = blob["facts"]
+        n = int(facts["obs_dim"])
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
+        self.action_space = gym.spaces.Box(np.asarray(facts["action_low"], np.float32),
+                                           np.asarray(facts["action_high"], np.float32))
+        self.env_id = facts["env_id"]
+        self._t = 0
+        self._idx = torch.zeros(1, dtype=torch.long)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self._t = 0
+        obs = self.model_env.reset(1, int(self.np_random.integers(2**31 - 1)))
+        return obs[0].cpu().numpy().astype(np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = np.clip(np.asarray(action, np.float32), self.action_space.low, self.action_space.high)
+        res = self.model_env.step(self._idx, torch.as_tensor(a)[None])
+        self._t += 1
+        truncated = bool(res.truncated[0]) or self._t >= self.model_env.max_steps
+        info = {"ood": bool(res.ood[0]), "log_p": float(res.log_p[0])}
+        return (res.obs[0].cpu().numpy().astype(np.float32), float(res.reward[0]), bool(res.terminated[0]),
+                truncated, info)
+
+
+def register() -> None:
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="mood_cli.world_env:WorldEnv")

@@ -1,0 +1,151 @@
+"""Every world kind behind the one interface, as a gymnasium env, and every algorithm in every world."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import mood_cli  # noqa: F401  (registers mood/World-v0)
+from mood_cli.agents.optidice import soft_chi2_conjugate
+from mood_cli.agents.ppo import gae
+from mood_cli.artifacts import load_checkpoint
+from mood_cli.rollouts import rollout
+from mood_cli.stages.collect import CollectConfig, run_collect
+from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
+from mood_cli.stages.fit_mapper import FitMapperConfig, run_fit_mapper
+from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
+from mood_cli.world_models import ModelEnv, world_from_checkpoint
+
+from .conftest import ROOT
+
+KINDS = ("causal", "dense", "mlp", "mopo")
+GRAPHS = {"InvertedPendulum-v5": ROOT / "graphs" / "inverted_pendulum.yaml",
+          "Hopper-v5": ROOT / "graphs" / "hopper.yaml"}
+
+
+def fit_world(data, out_dir, kind: str):
+    out = out_dir / f"world_{kind}.pt"
+    if kind in ("causal", "dense"):
+        env = "Hopper-v5" if "hopper" in str(data) else "InvertedPendulum-v5"
+        flow = out_dir / f"flow_{kind}.pt"
+        run_fit_flow(FitFlowConfig(str(data), str(flow), str(GRAPHS[env]) if kind == "causal" else None,
+                                   epochs=1, hidden=(16, 16), quiet=True))
+        run_fit_mapper(FitMapperConfig(str(data), str(out), str(flow), epochs=1, hidden=(32, 32), quiet=True))
+    else:
+        run_fit_mapper(FitMapperConfig(str(data), str(out), kind=kind, epochs=2, hidden=(32, 32), quiet=True))
+    return out
+
+
+@pytest.fixture(scope="module")
+def worlds(ip_data, tmp_path_factory):
+    d = tmp_path_factory.mktemp("worlds")
+    return {k: fit_world(ip_data, d, k) for k in KINDS}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_world_interface(worlds, kind):
+    blob = load_checkpoint(worlds[kind], "world")
+    world = world_from_checkpoint(blob)  # rebuilds from the checkpoint alone
+    s, a = blob["start_states"][:7], torch.rand(7, 1) * 6 - 3
+    world.generator = torch.Generator().manual_seed(0)
+    nxt, r, done, logp = world.step(s, a)
+    assert nxt.shape == (7, 4) and r.shape == (7,) and done.shape == (7,) and done.dtype == torch.bool
+    assert logp.shape == (7,) and torch.isfinite(nxt).all()
+    if kind in ("mlp", "mopo"):
+        assert torch.isinf(logp).all() and (logp > 0).all()  # no density: never truncated
+    else:
+        assert torch.isfinite(logp).all()
+    again = world_from_checkpoint(load_checkpoint(worlds[kind], "world"))
+    again.generator = torch.Generator().manual_seed(0)
+    assert torch.allclose(again.step(s, a)[0], nxt)
+    env = ModelEnv(world, blob["start_states"], threshold=-math.inf, max_steps=15)
+
+    class Zero:
+        def sample(self, obs, deterministic=False):
+            return torch.zeros(obs.shape[0], 1)
+
+        def to_env(self, raw):
+            return raw
+
+    b = rollout(env, Zero(), 5, seed=1)
+    assert b.mask.any(0).all() and b.lengths.max() <= 15
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_world_is_a_gymnasium_env(worlds, kind):
+    env = gym.make("mood/World-v0", world=str(worlds[kind]))
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert isinstance(reward, float) and "log_p" in info
+    vec = gym.make_vec("mood/World-v0", num_envs=3, vectorization_mode="sync", world=str(worlds[kind]))
+    o, _ = vec.reset(seed=0)
+    o2, r, te, tr, _ = vec.step(vec.action_space.sample())
+    assert o2.shape == (3, 4) and r.shape == (3,)
+
+
+def test_mopo_penalises_the_reward(worlds):
+    world = world_from_checkpoint(load_checkpoint(worlds["mopo"], "world"))
+    s, a = torch.zeros(4, 4), torch.zeros(4, 1)
+    world.generator = torch.Generator().manual_seed(0)
+    _, r_pen, _ = world.predict(s, a)
+    world.penalty = 0.0
+    world.generator = torch.Generator().manual_seed(0)
+    _, r_raw, _ = world.predict(s, a)
+    assert (r_pen < r_raw).all()
+
+
+def test_gae_bootstraps_on_truncation_but_not_on_termination():
+    rewards = torch.ones(2, 2)
+    values = torch.zeros(2, 2)
+    next_values = torch.full((2, 2), 10.0)
+    mask = torch.ones(2, 2, dtype=torch.bool)
+    terminated = torch.tensor([[False, False], [True, False]])  # episode 0 terminates, 1 is truncated
+    adv = gae(rewards, values, next_values, terminated, mask, gamma=0.5, lam=1.0)
+    assert adv[1, 0] == 1.0  # r, no bootstrap after termination
+    assert adv[1, 1] == 1.0 + 0.5 * 10  # r + gamma V(s_T) after truncation
+    assert adv[0, 0] == (1 + 0.5 * 10) + 0.5 * adv[1, 0]
+
+
+def test_soft_chi2_conjugate_is_smooth_at_zero():
+    y = torch.tensor([-1e-4, 0.0, 1e-4])
+    f = soft_chi2_conjugate(y)
+    assert abs(f[1]) < 1e-8 and torch.allclose(f, y, atol=1e-6)  # f*(y) ~ y near 0
+
+
+def _train(tmp_path, name, **kw):
+    out = tmp_path / f"{name}.pt"
+    res = run_train_policy(TrainPolicyConfig(str(out), episodes=4, batch_episodes=2, eval_every=2, eval_episodes=2,
+                                             max_steps=25, quiet=True, **kw))
+    assert out.is_file() and math.isfinite(res.final_real_return)
+    rows = (tmp_path / name / "metrics.csv").read_text().splitlines()
+    assert len(rows) == 4 and rows[0].split(",")[1:4] == ["episodes", "real_return", "real_return_se"]
+    return res
+
+
+@pytest.mark.parametrize("algo", ["reinforce", "ppo"])
+def test_every_algorithm_in_every_world_on_inverted_pendulum(worlds, tmp_path, algo):
+    labels = {"causal": "MOOD-CRL", "dense": "MOOD-RL", "mlp": "MLP", "mopo": "MOPO"}
+    for kind in KINDS:
+        assert _train(tmp_path, f"{kind}_{algo}", world=str(worlds[kind]), algo=algo).method == labels[kind]
+    assert _train(tmp_path, f"online_{algo}", env="InvertedPendulum-v5", algo=algo).method == "Online"
+
+
+def test_optidice_learns_from_data_alone(ip_data, tmp_path):
+    assert _train(tmp_path, "optidice", data=str(ip_data), algo="optidice").method == "OptiDICE"
+
+
+def test_every_world_and_algorithm_on_hopper(tmp_path):
+    data = tmp_path / "hopper.h5"
+    run_collect(CollectConfig(env="Hopper-v5", episodes=12, output=str(data), seed=0, quiet=True))
+    for kind in KINDS:
+        world = fit_world(data, tmp_path, kind)
+        for algo in ("reinforce", "ppo"):
+            _train(tmp_path, f"h_{kind}_{algo}", world=str(world), algo=algo)
+    _train(tmp_path, "h_online", env="Hopper-v5", algo="ppo")
+    _train(tmp_path, "h_optidice", data=str(data), algo="optidice")
+    assert np.isfinite(load_checkpoint(tmp_path / "h_mopo_ppo.pt", "policy")["final_eval"]["mean"])
