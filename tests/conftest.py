@@ -32,6 +32,6 @@ def ip_world(tmp_path_factory, ip_data) -> Path:
     d = tmp_path_factory.mktemp("world")
     run_fit_flow(FitFlowConfig(str(ip_data), str(d / "flow.pt"), str(IP_GRAPH), epochs=2, hidden=(16, 16),
                                quiet=True))
-    run_fit_mapper(FitMapperConfig(str(ip_data), str(d / "flow.pt"), str(d / "world.pt"), epochs=2,
+    run_fit_mapper(FitMapperConfig(str(ip_data), output=str(d / "world.pt"), flow=str(d / "flow.pt"), epochs=2,
                                    hidden=(32, 32), quiet=True))
     return d / "world.pt"
