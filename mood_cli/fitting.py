@@ -30,12 +30,26 @@ def resolve_device(name: str) -> torch.device:
 
 def fit(loss_fn: Callable[[Tensor], Tensor], params: Iterable[torch.nn.Parameter], n_rows: int,
         epochs: int, batch_size: int, lr: float, weight_decay: float, seed: int,
-        on_epoch: Callable[[int, float], None], device: torch.device | str = "cpu") -> None:
-    """Minimise ``loss_fn(rows)`` (mean over a minibatch of row indices) with Adam."""
+        on_epoch: Callable[[int, float], None], device: torch.device | str = "cpu",
+        checkpoint: Callable[[int, dict], None] | None = None, every: int = 0,
+        restore: dict | None = None) -> None:
+    """Minimise ``loss_fn(rows)`` (mean over a minibatch of row indices) with Adam.
+
+    Every ``every`` epochs ``checkpoint(epoch, state)`` receives the loop's own state (the
+    optimiser, the shuffling generator and torch's RNG); passing that state back as
+    ``restore`` continues exactly where it stopped, so a resumed fit ends bit-identical
+    to an uninterrupted one on the CPU.
+    """
     params = list(params)
     opt = torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
     gen = torch.Generator().manual_seed(seed)
-    for epoch in range(1, epochs + 1):
+    first = 1
+    if restore is not None:
+        opt.load_state_dict(restore["opt"])
+        gen.set_state(restore["gen"])
+        torch.set_rng_state(restore["rng"])
+        first = int(restore["epoch"]) + 1
+    for epoch in range(first, epochs + 1):
         perm = torch.randperm(n_rows, generator=gen).to(device)
         total, count = 0.0, 0
         for start in range(0, n_rows, batch_size):
@@ -50,6 +64,9 @@ def fit(loss_fn: Callable[[Tensor], Tensor], params: Iterable[torch.nn.Parameter
             total += loss.item() * rows.numel()
             count += rows.numel()
         on_epoch(epoch, total / max(count, 1))
+        if checkpoint is not None and every > 0 and epoch % every == 0 and epoch < epochs:
+            checkpoint(epoch, {"epoch": epoch, "opt": opt.state_dict(), "gen": gen.get_state(),
+                               "rng": torch.get_rng_state()})
 
 
 @torch.no_grad()

@@ -39,14 +39,22 @@ def run_dir_for(output: str | Path) -> Path:
 class RunDir:
     """A run folder with an append-only metrics CSV (flushed per row, so a killed run keeps its log)."""
 
-    def __init__(self, path: str | Path, config: dict[str, Any], resume: bool = False) -> None:
+    def __init__(self, path: str | Path, config: dict[str, Any], resume_rows: int | None = None) -> None:
+        """``resume_rows``: continue a killed run whose checkpoint had written that many metric rows."""
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
         self.start = time.time()
         with atomic_write(self.path / "config.yaml") as tmp:
             tmp.write_text(yaml.safe_dump(json.loads(json.dumps(config, default=str)), sort_keys=False))
-        mode = "a" if resume else "w"
-        self._metrics = open(self.path / "metrics.csv", mode, newline="")  # noqa: SIM115
+        metrics = self.path / "metrics.csv"
+        self.rows = 0
+        if resume_rows is not None and metrics.is_file():
+            kept = metrics.read_text().splitlines(keepends=True)[:resume_rows + 1]
+            with atomic_write(metrics) as tmp:
+                tmp.write_text("".join(kept))
+            self.rows = max(len(kept) - 1, 0)
+        mode = "a" if resume_rows is not None else "w"
+        self._metrics = open(metrics, mode, newline="")  # noqa: SIM115
         self._writer: csv.DictWriter | None = None
         self._log = open(self.path / "log.txt", mode)  # noqa: SIM115
 
@@ -62,6 +70,7 @@ class RunDir:
                 self._writer.writeheader()
         self._writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
         self._metrics.flush()
+        self.rows += 1
 
     def finish(self, result: dict[str, Any]) -> None:
         result = {"wall_s": round(time.time() - self.start, 3), **result}
@@ -75,12 +84,12 @@ class RunDir:
 
 
 @contextmanager
-def progress(description: str, total: int, quiet: bool = False) -> Iterator[Any]:
+def progress(description: str, total: int, quiet: bool = False, completed: int = 0) -> Iterator[Any]:
     """A rich progress bar; ``bar.advance(n, info)`` moves it and shows a short status text."""
     cols = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
             TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn()]
     with Progress(*cols, console=console, disable=quiet, transient=False) as prog:
-        task = prog.add_task(description, total=total, info="")
+        task = prog.add_task(description, total=total, info="", completed=completed)
 
         class Bar:
             def advance(self, n: int = 1, info: str | None = None) -> None:

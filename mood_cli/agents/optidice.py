@@ -109,3 +109,14 @@ class OptiDICE:
                          ("w_mean", w.mean())):
                 out[k] += v.item() / steps
         return out
+
+    def state_dict(self) -> dict:
+        return {"policy": self.policy.state_dict(), "nu": self.nu.state_dict(), "e_net": self.e_net.state_dict(),
+                "lam": self.lam.detach().clone(), "opt_nu": self.opt_nu.state_dict(),
+                "opt_e": self.opt_e.state_dict(), "opt_pi": self.opt_pi.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in ("policy", "nu", "e_net", "opt_nu", "opt_e", "opt_pi"):
+            getattr(self, name).load_state_dict(state[name])
+        with torch.no_grad():
+            self.lam.copy_(state["lam"])

@@ -100,3 +100,13 @@ class PPO:
                 stats["clip_fraction"] += ((ratio - 1).abs() > cfg.clip).float().mean().item()
                 steps += 1
         return {k: v / max(steps, 1) for k, v in stats.items()}
+
+    def state_dict(self) -> dict:
+        return {"policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
+                "opt": self.opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.critic.load_state_dict(state["critic"])
+        self.opt.load_state_dict(state["opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])

@@ -71,5 +71,9 @@ class Reinforce:
             losses.append(loss.item())
         return {"loss": sum(losses) / len(losses)}
 
-    def state(self) -> dict:
-        return {"optimizer": self.opt.state_dict()}
+    def state_dict(self) -> dict:
+        return {"policy": self.policy.state_dict(), "opt": self.opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.opt.load_state_dict(state["opt"])

@@ -20,6 +20,7 @@ from ..errors import MoodError
 from ..fitting import batched, fit, resolve_device
 from ..flows import TupleFlow, standardization
 from ..graphs import load_graph
+from ..resume import clear_resume, load_resume, save_resume
 from ..runs import RunDir, progress, run_dir_for
 
 __all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES"]
@@ -45,6 +46,8 @@ class FitFlowConfig:
     device: str = "cpu"
     quiet: bool = False
     eval_rows: int = 10_000
+    checkpoint_every: int = 50
+    resume: bool = False
 
 
 @dataclass
@@ -83,7 +86,13 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     flow = TupleFlow(x.shape[1], adjacency, cfg.transforms, cfg.hidden, cfg.activation, mean, std).to(device)
     z_train = flow.standardize(train)
     ev_train, ev_hold = train[:cfg.eval_rows], hold[:cfg.eval_rows]
-    run = RunDir(run_dir_for(out), asdict(cfg))
+    state = load_resume(run_dir_for(out), asdict(cfg)) if cfg.resume else None
+    last: dict[str, float] = {}
+    if state is not None:
+        flow.load_state_dict(state["model"])
+        last.update(state["last"])
+    run = RunDir(run_dir_for(out), asdict(cfg), resume_rows=state["rows"] if state else None)
+    run.log(f"resumed after epoch {state['fit']['epoch']}" if state else "started")
     run.log(f"{len(train)} train / {len(hold)} held-out tuples of dimension {x.shape[1]}; "
             f"inverse passes per layer: {flow.passes}")
 
@@ -91,7 +100,9 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
         z = z_train[rows]
         return -flow.log_prob_standardized(z + cfg.noise * torch.randn_like(z)).mean()
 
-    last: dict[str, float] = {}
+    def checkpoint(epoch: int, fit_state: dict) -> None:
+        save_resume(run.path, asdict(cfg), {"fit": fit_state, "model": flow.state_dict(), "rows": run.rows,
+                                            "last": dict(last)})
 
     def on_epoch(epoch: int, loss: float) -> None:
         with torch.no_grad():
@@ -101,9 +112,10 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
         run.metric(dict(last))
         bar.advance(1, f"loglik train {ll_tr:8.3f} held-out {ll_ho:8.3f}")
 
-    with progress("fit-flow", cfg.epochs, cfg.quiet) as bar:
+    done = state["fit"]["epoch"] if state else 0
+    with progress("fit-flow", cfg.epochs, cfg.quiet, done) as bar:
         fit(loss_fn, flow.parameters(), len(train), cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
-            cfg.seed, on_epoch, device)
+            cfg.seed, on_epoch, device, checkpoint, cfg.checkpoint_every, state["fit"] if state else None)
     flow.eval()
     ll_all = batched(flow.log_prob, train)
     if not torch.isfinite(ll_all).all():
@@ -122,6 +134,7 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
                                                                                    if cfg.graph else {})}),
     }
     save_checkpoint(out, "flow", blob)
+    clear_resume(run.path)
     res = FitFlowResult(out, last["train_loglik"], last["holdout_loglik"], flow.passes, qs)
     run.finish({**asdict(res), "output": str(out)})
     return res

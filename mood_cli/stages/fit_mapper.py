@@ -27,6 +27,7 @@ from ..fitting import batched, fit, resolve_device
 from ..flows import TupleFlow
 from ..mlp_world import MLPWorld, mlp_targets
 from ..mopo import ARCHITECTURES, MopoWorld, fit_ensemble
+from ..resume import clear_resume, load_resume, save_resume
 from ..runs import RunDir, progress, run_dir_for
 from ..world_models import FlowWorld, Mapper, WorldModel, perturbed
 
@@ -50,6 +51,8 @@ class FitMapperConfig:
     mopo_arch: str = "published"
     mopo_penalty: float = 1.0
     error_rows: int = 20_000
+    checkpoint_every: int = 50
+    resume: bool = False
     seed: int = 0
     device: str = "cpu"
     quiet: bool = False
@@ -117,12 +120,14 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
                         f"{cfg.data} has {data.obs_dim}/{data.act_dim}: use a split of the same env")
     torch.manual_seed(cfg.seed)
     run: RunDir | None = None
+    state = load_resume(run_dir_for(out), asdict(cfg)) if cfg.resume and cfg.kind != "mopo" else None
 
-    def open_run(message: str) -> RunDir:
+    def open_run(message: str) -> tuple[RunDir, dict | None]:
         nonlocal run
-        run = RunDir(run_dir_for(out), asdict(cfg))
+        run = RunDir(run_dir_for(out), asdict(cfg), resume_rows=state["rows"] if state else None)
+        run.log(f"resumed after epoch {state['fit']['epoch']}" if state else "started")
         run.log(message)
-        return run
+        return run, state
 
     world, extra = BUILDERS[cfg.kind](cfg, data, device, open_run)
     assert run is not None
@@ -141,6 +146,7 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
         "provenance": provenance("fit-mapper", asdict(cfg), inputs),
     }
     save_checkpoint(out, "world", ckpt)
+    clear_resume(run.path)
     for line in format_errors(errors):
         run.log(line)
     res = FitMapperResult(out, errors, ckpt["logp_threshold"], cfg.kind, extra.get("fit_summary", {}))
@@ -154,7 +160,7 @@ def _tensors(data: TransitionData, device: torch.device) -> tuple[torch.Tensor, 
 
 
 def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
-                     open_run: Callable[[str], RunDir]) -> tuple[WorldModel, dict[str, Any]]:
+                     open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
     """MOOD-CRL / MOOD-RL: train G between F(x~) and F(x) (the flow stays fixed)."""
     blob = load_checkpoint(cfg.flow, "flow")
     if blob["data_sha256"] != sha256_file(cfg.data):
@@ -171,13 +177,13 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
     U = batched(flow.encode, x)
     U_tilde = batched(flow.encode, perturbed(x[:, :n], x[:, n:n + m]))
     mapper = Mapper(D, outputs, cfg.hidden, cfg.activation).to(device)
-    run = open_run(f"{len(x)} tuples; mapper predicts {len(outputs)} of {D} base coordinates")
+    run, state = open_run(f"{len(x)} tuples; mapper predicts {len(outputs)} of {D} base coordinates")
     out_idx = torch.as_tensor(outputs, device=device)
 
     def loss_fn(rows: torch.Tensor) -> torch.Tensor:
         return (mapper.net(U_tilde[rows]) - U[rows][:, out_idx]).abs().sum(1).mean()
 
-    _fit_with_progress(cfg, run, "L1 in base space", loss_fn, mapper.parameters(), len(x), device)
+    _fit_with_progress(cfg, run, "L1 in base space", loss_fn, mapper, len(x), device, state)
     quantiles = blob["logp_quantiles"]
     key = str(cfg.logp_quantile)
     if key in quantiles:
@@ -190,31 +196,32 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
 
 
 def build_mlp_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
-                    open_run: Callable[[str], RunDir]) -> tuple[WorldModel, dict[str, Any]]:
+                    open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
     """The MLP baseline: L1 on standardised (s' - s, r)."""
     facts = world_facts(data, None)
     s, a, s2, r = _tensors(data, device)
     inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r)
     world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.statistics(inputs, targets)).to(device)
     y = (targets - world.out_mean) / world.out_std
-    run = open_run(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
+    run, state = open_run(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
 
     def loss_fn(rows: torch.Tensor) -> torch.Tensor:
         return (world.standardized_output(s[rows], a[rows]) - y[rows]).abs().sum(1).mean()
 
-    _fit_with_progress(cfg, run, "L1 standardised", loss_fn, world.net.parameters(), len(s), device)
+    _fit_with_progress(cfg, run, "L1 standardised", loss_fn, world.net, len(s), device, state)
     return world, {}
 
 
 def build_mopo_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
-                     open_run: Callable[[str], RunDir]) -> tuple[WorldModel, dict[str, Any]]:
+                     open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
     """MOPO: Gaussian ensemble with holdout early stopping; ``--epochs`` is the maximum."""
     if cfg.mopo_arch not in ARCHITECTURES:
         raise MoodError(f"unknown --mopo-arch '{cfg.mopo_arch}': choose one of {', '.join(ARCHITECTURES)}")
     facts = world_facts(data, None)
     s, a, s2, r = _tensors(data, device)
     world = MopoWorld(facts, cfg.mopo_arch, cfg.mopo_penalty).to(device)
-    run = open_run(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty}")
+    run, _ = open_run(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty} "
+                      "(early stopping: --resume restarts it)")
 
     def on_epoch(epoch: int, loss: float, mse: list[float]) -> None:
         run.metric({"epoch": epoch, "nll": loss, "holdout_mse_mean": sum(mse) / len(mse),
@@ -230,15 +237,23 @@ def build_mopo_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
 
 
 def _fit_with_progress(cfg: FitMapperConfig, run: RunDir, label: str,
-                       loss_fn: Callable[[torch.Tensor], torch.Tensor], params: Any, n_rows: int,
-                       device: torch.device) -> None:
+                       loss_fn: Callable[[torch.Tensor], torch.Tensor], module: torch.nn.Module, n_rows: int,
+                       device: torch.device, state: dict | None) -> None:
+    """The shared fit loop of G and the MLP, with metrics, progress and resume checkpoints."""
+    if state is not None:
+        module.load_state_dict(state["model"])
+
     def on_epoch(epoch: int, loss: float) -> None:
         run.metric({"epoch": epoch, "loss": loss})
         bar.advance(1, f"{label} {loss:9.4f}")
 
-    with progress(f"fit-mapper {cfg.kind}", cfg.epochs, cfg.quiet) as bar:
-        fit(loss_fn, params, n_rows, cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay, cfg.seed, on_epoch,
-            device)
+    def checkpoint(epoch: int, fit_state: dict) -> None:
+        save_resume(run.path, asdict(cfg), {"fit": fit_state, "model": module.state_dict(), "rows": run.rows})
+
+    done = state["fit"]["epoch"] if state else 0
+    with progress(f"fit-mapper {cfg.kind}", cfg.epochs, cfg.quiet, done) as bar:
+        fit(loss_fn, module.parameters(), n_rows, cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay, cfg.seed,
+            on_epoch, device, checkpoint, cfg.checkpoint_every, state["fit"] if state else None)
 
 
 BUILDERS: dict[str, Callable[..., tuple[WorldModel, dict[str, Any]]]] = {

@@ -26,6 +26,7 @@ from ..errors import MoodError
 from ..evaluation import evaluate_policy
 from ..fitting import resolve_device
 from ..policies import GaussianPolicy
+from ..resume import clear_resume, load_resume, save_resume
 from ..rollouts import EpisodeBatch
 from ..runs import RunDir, progress, run_dir_for
 from ..world_models import ModelEnv, world_from_checkpoint
@@ -53,6 +54,7 @@ class TrainPolicyConfig:
     alpha: float | None = None
     device: str = "cpu"
     quiet: bool = False
+    resume: bool = False
 
 
 @dataclass
@@ -155,26 +157,46 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
         agent = make_agent(cfg.algo, train_env, overrides)
         agent.policy.to(device)
     method = method_label(blob, cfg.algo)
-    run = RunDir(run_dir_for(out), {**asdict(cfg), "method": method, "env_id": env_id,
-                                    "logp_threshold_used": threshold, "algo_config": asdict(agent.config)})
+    run_path = run_dir_for(out)
+    state = load_resume(run_path, asdict(cfg)) if cfg.resume else None
+    run = RunDir(run_path, {**asdict(cfg), "method": method, "env_id": env_id, "logp_threshold_used": threshold,
+                            "algo_config": asdict(agent.config)}, resume_rows=state["rows"] if state else None)
     evaluate = Evaluator(cfg, env_id, run, agent.policy, device)
+    gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler
+    start = 0
+    if state is not None:
+        agent.load_state_dict(state["agent"])
+        evaluate.history = [tuple(h) for h in state["history"]]
+        evaluate.next_eval = int(state["next_eval"])
+        gen.set_state(state["gen"])
+        torch.set_rng_state(state["rng"])
+        start = int(state["done"])
+        run.log(f"resumed after {start} episodes")
 
-    with progress(f"train-policy {method} {cfg.algo}", cfg.episodes, cfg.quiet) as bar:
-        bar.advance(0, evaluate(0, dict.fromkeys(getattr(agent, "stat_keys", ()), float("nan"))))
+    def checkpoint(done: int, info: str) -> str:
+        """After every evaluation: everything needed to continue exactly from here."""
+        if done < cfg.episodes:
+            save_resume(run.path, asdict(cfg), {
+                "agent": agent.state_dict(), "rng": torch.get_rng_state(), "gen": gen.get_state(), "done": done,
+                "history": [list(h) for h in evaluate.history], "next_eval": evaluate.next_eval, "rows": run.rows})
+        return info
+
+    with progress(f"train-policy {method} {cfg.algo}", cfg.episodes, cfg.quiet, start) as bar:
+        if state is None:
+            bar.advance(0, evaluate(0, dict.fromkeys(getattr(agent, "stat_keys", ()), float("nan"))))
         if train_env is None:
-            gen = torch.Generator().manual_seed(cfg.seed)
-            done = 0
+            done = start
             while done < cfg.episodes:
                 n = min(agent.config.batch_episodes, cfg.episodes - done)
                 stats = agent.train(n * agent.config.steps_per_episode, gen)
                 done += n
-                bar.advance(n, evaluate(done, stats) if evaluate.due(done) else None)
+                bar.advance(n, checkpoint(done, evaluate(done, stats)) if evaluate.due(done) else None)
         else:
             def on_batch(done: int, batch: EpisodeBatch, stats: dict[str, float]) -> None:
                 evaluate.window.append(batch)
-                bar.advance(batch.n, evaluate(done) if evaluate.due(done) else None)
+                bar.advance(batch.n, checkpoint(done, evaluate(done)) if evaluate.due(done) else None)
 
-            TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(on_batch)
+            TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(on_batch, start=start)
     evaluate.env.close()
     policy = agent.policy.to("cpu")
     final = evaluate.history[-1]
@@ -183,6 +205,7 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
             "provenance": provenance("train-policy", asdict(cfg),
                                      {k: v for k, v in (("world", cfg.world), ("data", cfg.data)) if v})}
     save_checkpoint(out, "policy", ckpt)
+    clear_resume(run.path)
     res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in evaluate.history), method)
     run.finish({**asdict(res), "output": str(out)})
     return res
