@@ -26,6 +26,8 @@ T = TypeVar("T")
 Seed = Annotated[int, typer.Option(help="Random seed; the same seed gives the same result on CPU.")]
 Device = Annotated[str, typer.Option(help="cpu, cuda or auto.")]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
+Resume = Annotated[bool, typer.Option("--resume", help="Continue a killed run from its run folder's resume.pt "
+                                                       "(same options); starts fresh when there is none.")]
 Output = Annotated[Path, typer.Option("-o", "--output", help="Output file.")]
 
 
@@ -107,9 +109,11 @@ def fit_flow(
     batch_size: Annotated[int, typer.Option(help="Minibatch size.")] = 1024,
     noise: Annotated[float, typer.Option(help="Std of the Gaussian noise added to standardised tuples.")] = 0.05,
     holdout: Annotated[float, typer.Option(help="Fraction of tuples held out for the log-likelihood.")] = 0.1,
+    checkpoint_every: Annotated[int, typer.Option(help="Write resume.pt every N epochs (0: never).")] = 50,
     seed: Seed = 0,
     device: Device = "cpu",
     quiet: Quiet = False,
+    resume: Resume = False,
 ) -> None:
     """Fit the causal normalizing flow F to the (s, a, s', r) tuples of a data set."""
     from .stages.fit_flow import FitFlowConfig, run_fit_flow
@@ -119,7 +123,8 @@ def fit_flow(
             raise MoodError("give --graph GRAPH.yaml (MOOD-CRL) or --no-graph (MOOD-RL), not both or neither")
         return run_fit_flow(FitFlowConfig(str(data), str(output), str(graph) if graph else None, epochs,
                                           transforms, _hidden(hidden), "elu", lr, weight_decay, batch_size,
-                                          noise, holdout, seed, device, quiet))
+                                          noise, holdout, seed, device, quiet, checkpoint_every=checkpoint_every,
+                                          resume=resume))
     res = _run(go)
     console.print(f"wrote {res.output}: log-likelihood per tuple train {res.train_loglik:.3f}, held-out "
                   f"{res.holdout_loglik:.3f}; inverse passes per layer {res.passes}")
@@ -142,16 +147,18 @@ def fit_mapper(
     mopo_arch: Annotated[str, typer.Option(help="MOPO ensemble: published (7 x 4x200 swish, 5 elites) or paper "
                                                 "(1 x 4x512 ELU).")] = "published",
     mopo_penalty: Annotated[float, typer.Option(help="MOPO reward penalty lambda.")] = 1.0,
+    checkpoint_every: Annotated[int, typer.Option(help="Write resume.pt every N epochs (0: never).")] = 50,
     seed: Seed = 0,
     device: Device = "cpu",
     quiet: Quiet = False,
+    resume: Resume = False,
 ) -> None:
     """Fit a world model (the flow's base-space mapper G, or the MLP / MOPO baseline) and write it."""
     from .stages.fit_mapper import FitMapperConfig, format_errors, run_fit_mapper
     res = _run(lambda: run_fit_mapper(FitMapperConfig(
         str(data), str(output), str(flow) if flow else None, kind, str(test) if test else None, epochs,
         _hidden(hidden), "leaky_relu", lr, weight_decay, batch_size, logp_quantile, mopo_arch, mopo_penalty,
-        seed=seed, device=device, quiet=quiet)))
+        seed=seed, device=device, quiet=quiet, checkpoint_every=checkpoint_every, resume=resume)))
     for line in format_errors(res.errors):
         console.print(line)
     c = "none (no truncation)" if res.logp_threshold is None else f"{res.logp_threshold:.3f}"
@@ -178,12 +185,13 @@ def train_policy(
     alpha: Annotated[float | None, typer.Option(help="OptiDICE's divergence weight (default 0.1).")] = None,
     device: Device = "cpu",
     quiet: Quiet = False,
+    resume: Resume = False,
 ) -> None:
     """Train a policy inside a world model, online in the real env, or with OptiDICE from the data."""
     from .stages.train_policy import TrainPolicyConfig, run_train_policy
     res = _run(lambda: run_train_policy(TrainPolicyConfig(
         str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
-        batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet)))
+        batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume)))
     console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:.1f} "
                   f"+- {res.final_real_se:.1f} (best {res.best_real_return:.1f})")
 
