@@ -170,13 +170,29 @@ class CausalGraph:
                    parents={str(c): tuple(v or ()) for c, v in ps.items()}, env=d.get("env"), source=source)
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a mapping with the same key twice (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise MoodError(f"key '{key}' appears twice at line {key_node.start_mark.line + 1}: "
+                                "merge the two entries into one")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_graph(path: str | Path) -> CausalGraph:
-    """Read a graph with ``yaml.safe_load`` and validate it."""
+    """Read a graph with a safe YAML loader (no tags, no code; duplicate keys refused) and validate it."""
     path = Path(path)
     if not path.is_file():
         raise MoodError(f"graph file {path} does not exist: pass one of graphs/*.yaml or your own")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except MoodError as exc:
+        raise MoodError(f"graph {path}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""

@@ -1,5 +1,6 @@
 """Bad input: one line naming the problem and the fix, exit code 2, no traceback, no output file."""
 
+import re
 import subprocess
 import sys
 
@@ -23,8 +24,9 @@ def assert_clean_error(proc, *needles, out=None):
     assert "Traceback" not in proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:"), proc.stderr
+    message = re.sub(r"/\S+", "<path>", lines[0])  # match the message, not a tmp path named after the test
     for n in needles:
-        assert n in lines[0], lines[0]
+        assert n in message, lines[0]
     if out is not None:
         assert not out.exists()
         assert not [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.")]
