@@ -78,6 +78,20 @@ class Policy(Protocol):
     def to_env(self, raw: Tensor) -> Tensor: ...
 
 
+class _Buffers:
+    """(T, N, ...) step buffers that grow by doubling, so short episodes cost short buffers."""
+
+    def __init__(self, n: int, shapes: dict[str, tuple[tuple[int, ...], torch.dtype]], device: torch.device | str,
+                 capacity: int) -> None:
+        self.data = {k: torch.zeros((capacity, n, *shape), dtype=dt, device=device)
+                     for k, (shape, dt) in shapes.items()}
+
+    def ensure(self, t: int) -> None:
+        cap = next(iter(self.data.values())).shape[0]
+        if t >= cap:
+            self.data = {k: torch.cat([v, torch.zeros_like(v)]) for k, v in self.data.items()}
+
+
 @torch.no_grad()
 def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: bool = False,
             device: torch.device | str = "cpu") -> EpisodeBatch:
@@ -85,40 +99,37 @@ def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: boo
     obs = env.reset(n, seed).to(device)
     T = env.max_steps
     d, m = obs.shape[1], env.act_dim
-    buf_obs = torch.zeros(T, n, d, device=device)
-    buf_next = torch.zeros(T, n, d, device=device)
-    buf_raw = torch.zeros(T, n, m, device=device)
-    buf_act = torch.zeros(T, n, m, device=device)
-    buf_rew = torch.zeros(T, n, device=device)
-    flags = {k: torch.zeros(T, n, dtype=torch.bool, device=device)
-             for k in ("terminated", "truncated", "ood", "mask")}
+    f32, b8 = torch.float32, torch.bool
+    buf = _Buffers(n, {"obs": ((d,), f32), "next_obs": ((d,), f32), "raw": ((m,), f32), "act": ((m,), f32),
+                       "rew": ((), f32), "terminated": ((), b8), "truncated": ((), b8), "ood": ((), b8),
+                       "mask": ((), b8)}, device, min(T, 64))
     alive = torch.ones(n, dtype=torch.bool, device=device)
     steps = 0
     for t in range(T):
+        buf.ensure(t)
+        b = buf.data
         idx = alive.nonzero().squeeze(1)
         s = obs[idx]
         raw = policy.sample(s, deterministic=deterministic)
         act = policy.to_env(raw)
         res = env.step(idx, act)
         nxt = res.obs.to(device)
-        buf_obs[t, idx], buf_next[t, idx] = s, nxt
-        buf_raw[t, idx], buf_act[t, idx] = raw, act
-        buf_rew[t, idx] = res.reward.to(device)
+        b["obs"][t, idx], b["next_obs"][t, idx] = s, nxt
+        b["raw"][t, idx], b["act"][t, idx] = raw, act
+        b["rew"][t, idx] = res.reward.to(device)
         term, trunc = res.terminated.to(device), res.truncated.to(device)
         if t == T - 1:
             trunc = trunc | ~term
-        flags["terminated"][t, idx], flags["truncated"][t, idx] = term, trunc
-        flags["mask"][t, idx] = True
+        b["terminated"][t, idx], b["truncated"][t, idx] = term, trunc
+        b["mask"][t, idx] = True
         if res.ood is not None:
-            flags["ood"][t, idx] = res.ood.to(device)
+            b["ood"][t, idx] = res.ood.to(device)
         obs[idx] = nxt
         alive[idx[term | trunc]] = False
         steps = t + 1
         if not alive.any():
             break
-    cut = slice(0, steps)
-    return EpisodeBatch(
-        obs=buf_obs[cut], raw_actions=buf_raw[cut], actions=buf_act[cut], rewards=buf_rew[cut],
-        next_obs=buf_next[cut], terminated=flags["terminated"][cut], truncated=flags["truncated"][cut],
-        ood=flags["ood"][cut], mask=flags["mask"][cut],
-    )
+    b = {k: v[:steps] for k, v in buf.data.items()}
+    return EpisodeBatch(obs=b["obs"], raw_actions=b["raw"], actions=b["act"], rewards=b["rew"],
+                        next_obs=b["next_obs"], terminated=b["terminated"], truncated=b["truncated"], ood=b["ood"],
+                        mask=b["mask"])

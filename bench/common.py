@@ -1,0 +1,67 @@
+"""Shared helpers for the benchmarks: timing, small real worlds, and the machine description."""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+GRAPHS = {"InvertedPendulum-v5": "inverted_pendulum.yaml", "Hopper-v5": "hopper.yaml",
+          "Walker2d-v5": "walker.yaml", "HalfCheetah-v5": "halfcheetah.yaml"}
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads"
+
+
+def best_of(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> float:
+    """Median seconds per call over ``repeat`` timings of ``number`` calls (after one warm-up)."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t) / number)
+    return statistics.median(times)
+
+
+def build_worlds(env_id: str, workdir: Path, kinds=("MOOD-CRL", "MOOD-RL", "MLP", "MOPO")) -> dict:
+    """Paper-sized world models of each kind, fitted for one epoch on a small real data set
+    (speed does not depend on how well a model is trained)."""
+    from mood_cli.artifacts import load_checkpoint
+    from mood_cli.stages.collect import CollectConfig, run_collect
+    from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
+    from mood_cli.stages.fit_mapper import FitMapperConfig, run_fit_mapper
+    from mood_cli.world_models import world_from_checkpoint
+
+    workdir.mkdir(parents=True, exist_ok=True)
+    data = workdir / "data.h5"
+    if not data.exists():
+        run_collect(CollectConfig(env=env_id, episodes=20, output=str(data), quiet=True))
+    worlds = {}
+    for kind in kinds:
+        out = workdir / f"{kind}.pt"
+        if not out.exists():
+            if kind.startswith("MOOD"):
+                graph = str(ROOT / "graphs" / GRAPHS[env_id]) if kind == "MOOD-CRL" else None
+                run_fit_flow(FitFlowConfig(str(data), str(workdir / f"{kind}_flow.pt"), graph, epochs=1, quiet=True))
+                run_fit_mapper(FitMapperConfig(str(data), str(out), str(workdir / f"{kind}_flow.pt"), epochs=1,
+                                               quiet=True))
+            else:
+                run_fit_mapper(FitMapperConfig(str(data), str(out), kind=kind.lower(), epochs=1, quiet=True))
+        blob = load_checkpoint(out, "world")
+        worlds[kind] = (world_from_checkpoint(blob).eval(), blob["start_states"])
+    return worlds

@@ -1,0 +1,65 @@
+"""World-model steps per second, batched, against the real MuJoCo env's steps per second.
+
+    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024]
+
+Prints one table per env: steps/s of each model kind at each batch size and the ratio to the
+real env stepped with random actions (one env, gymnasium's own wrappers, in the same run).
+Target (issue 6): MOOD-CRL at batch 1024 at least 10x the real Walker2d-v5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import gymnasium as gym
+import torch
+
+from common import best_of, build_worlds, machine
+
+
+def real_steps_per_second(env_id: str, steps: int = 5000) -> float:
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
+
+    def run() -> None:
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+
+    return steps / best_of(run, repeat=3)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--envs", nargs="+", default=["InvertedPendulum-v5", "Hopper-v5", "Walker2d-v5",
+                                                    "HalfCheetah-v5"])
+    ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 256, 1024])
+    ap.add_argument("--workdir", default=None)
+    args = ap.parse_args()
+    print(f"machine: {machine()}")
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="mood-bench-"))
+    for env_id in args.envs:
+        real = real_steps_per_second(env_id)
+        worlds = build_worlds(env_id, work / env_id)
+        print(f"\n{env_id}: real env {real:,.0f} steps/s (random actions, 1 env)")
+        print(f"{'model':10s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
+        for kind, (world, starts) in worlds.items():
+            cells = []
+            for b in args.batches:
+                s = starts[torch.randint(len(starts), (b,), generator=torch.Generator().manual_seed(0))]
+                a = torch.rand(b, world.act_dim) * 2 - 1
+                world.generator = torch.Generator().manual_seed(0)
+                with torch.inference_mode():
+                    t = best_of(lambda w=world, s=s, a=a: w.step(s, a), repeat=5, number=3)
+                rate = b / t
+                cells.append(f"{rate:>12,.0f} ({rate / real:5.1f}x)")
+            print(f"{kind:10s} " + " ".join(f"{c:>22s}" for c in cells))
+
+
+if __name__ == "__main__":
+    main()
