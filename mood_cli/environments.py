@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from . import grid
 from .errors import MoodError
 from .rollouts import StepResult
 
@@ -70,6 +71,8 @@ ENV_SPECS: dict[str, EnvSpec] = {
         action=_joints("a_", _CHEETAH_J),
         termination=(),
     ),
+    grid.GRID_ID: EnvSpec(state=grid.STATE_NAMES, action=grid.ACTION_NAMES, termination=grid.TERMINATION,
+                          max_steps=grid.MAX_STEPS),  # terminated at the goal: cell > 223.5
 }
 
 
