@@ -2,6 +2,8 @@
 
 The episodes are numbered in the order they were played, so ``episodes [0, 2000)`` are
 the agent's first 2000 (the paper's low-quality data) and ``[2000, 3000)`` its next 1000.
+With ``exhaustive`` (``mood/Grid15x15-v0`` only) no agent plays: the data holds every
+(free cell, move) pair of the grid once, each a one-step episode, for the paper's grid experiment.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from ..artifacts import check_output_path, versions
 from ..datasets import TransitionData, save_dataset
 from ..environments import RealEnv, env_spec
 from ..errors import MoodError
+from ..grid import GRID_ID, exhaustive_transitions
 from ..rollouts import EpisodeBatch
 from ..runs import RunDir, progress, run_dir_for
 
@@ -35,6 +38,7 @@ class CollectConfig:
     batch_episodes: int = 16
     episodes_per_update: int = 16
     quiet: bool = False
+    exhaustive: bool = False
 
 
 @dataclass
@@ -52,6 +56,8 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
     if cfg.episodes < 1:
         raise MoodError(f"--episodes must be at least 1, got {cfg.episodes}")
     out = check_output_path(cfg.output)
+    if cfg.exhaustive:
+        return _collect_exhaustive(cfg, out)
     torch.manual_seed(cfg.seed)
     env = RealEnv(cfg.env, cfg.batch_episodes)
     agent = make_agent("reinforce", env, {"lr": cfg.lr, "gamma": cfg.gamma,
@@ -101,3 +107,23 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
                         float(np.mean(returns[-100:])), len(data) / max(elapsed, 1e-9))
     run.finish({k: str(v) if isinstance(v, Path) else v for k, v in asdict(res).items()})
     return res
+
+
+def _collect_exhaustive(cfg: CollectConfig, out: Path) -> CollectResult:
+    """Every (free cell, move) pair of the grid once; ``timeouts`` marks the cut after one step."""
+    import time
+    if cfg.env != GRID_ID:
+        raise MoodError(f"--exhaustive enumerates every state-action pair of a discrete env and only {GRID_ID} "
+                        f"has one: drop --exhaustive to collect on {cfg.env}")
+    t0 = time.time()
+    tr = exhaustive_transitions()
+    n = len(tr["rewards"])
+    data = TransitionData(**tr, timeouts=~tr["terminals"], episode_index=np.arange(n, dtype=np.int64),
+                          episode_return=tr["rewards"].copy(), step_index=np.zeros(n, dtype=np.int64),
+                          attrs={"env_id": cfg.env, "seed": cfg.seed, "versions": json.dumps(versions()),
+                                 "provenance": json.dumps({"stage": "collect", "config": asdict(cfg),
+                                                           "inputs": {}})})
+    save_dataset(data, out)
+    rets = data.rewards
+    return CollectResult(out, n, n, float(rets[:100].mean()), float(rets[-100:].mean()),
+                         n / max(time.time() - t0, 1e-9))

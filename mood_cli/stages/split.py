@@ -3,6 +3,9 @@
 ``--quality low`` keeps episodes [0, 2000); ``--quality medium`` keeps [2000, 3000) and
 subsamples its transitions (without replacement, seeded) to the size of the low set,
 as in the paper. ``--episodes START:STOP`` keeps any range; ``--max-rows N`` subsamples.
+``--states START:STOP`` keeps the transitions whose state s_t has a state index in the
+range: on ``mood/Grid15x15-v0`` that is the cell number, so ``45:225`` is the paper's
+training set (every row but the top three) and ``0:45`` its test set.
 """
 
 from __future__ import annotations
@@ -14,16 +17,17 @@ from pathlib import Path
 import numpy as np
 
 from ..artifacts import check_output_path, provenance
-from ..datasets import load_dataset, save_dataset
+from ..datasets import TransitionData, load_dataset, save_dataset
 from ..errors import MoodError
+from ..grid import GRID_ID, state_index
 
-__all__ = ["SplitConfig", "SplitResult", "run_split", "parse_range", "QUALITIES"]
+__all__ = ["SplitConfig", "SplitResult", "run_split", "parse_range", "state_rows", "QUALITIES"]
 
 QUALITIES = {"low": (0, 2000), "medium": (2000, 3000)}
 
 
 def parse_range(text: str) -> tuple[int, int]:
-    """``"START:STOP"`` -> (start, stop), a half-open range of episode indices."""
+    """``"START:STOP"`` -> (start, stop), a half-open range of episode (or state) indices."""
     try:
         a, b = text.split(":")
         start, stop = int(a), int(b)
@@ -42,6 +46,7 @@ class SplitConfig:
     episodes: str | None = None
     max_rows: int | None = None
     seed: int = 0
+    states: str | None = None
 
 
 @dataclass
@@ -52,13 +57,30 @@ class SplitResult:
     top10_return: float
 
 
+def state_rows(data: TransitionData, text: str, source: str) -> np.ndarray:
+    """Rows whose state s_t has a state index in the half-open range ``text`` (grid data only)."""
+    start, stop = parse_range(text)
+    if data.env_id != GRID_ID:
+        raise MoodError(f"--states selects by the grid's state index but {source} was collected on "
+                        f"{data.env_id or 'an unnamed env'}, which has no discrete states: use --episodes")
+    s = state_index(data.observations)
+    rows = np.flatnonzero((s >= start) & (s < stop))
+    if len(rows) == 0:
+        raise MoodError(f"{source} has no transitions from states [{start}, {stop}) (it has states "
+                        f"{int(s.min())}..{int(s.max())}): choose another --states range")
+    return rows
+
+
 def run_split(cfg: SplitConfig) -> SplitResult:
-    if (cfg.quality is None) == (cfg.episodes is None):
-        raise MoodError("give exactly one of --quality (low, medium) or --episodes START:STOP")
+    if sum(x is not None for x in (cfg.quality, cfg.episodes, cfg.states)) != 1:
+        raise MoodError("give exactly one of --quality (low, medium), --episodes START:STOP or --states START:STOP")
     if cfg.quality is not None and cfg.quality not in QUALITIES:
         raise MoodError(f"unknown --quality '{cfg.quality}': choose low or medium")
     out = check_output_path(cfg.output, [cfg.data])
     data = load_dataset(cfg.data)
+    if cfg.states is not None:
+        rows = state_rows(data, cfg.states, cfg.data)
+        return _write(cfg, data, rows, out, {"states": list(parse_range(cfg.states))}, cfg.max_rows)
     start, stop = QUALITIES[cfg.quality] if cfg.quality else parse_range(cfg.episodes or "")
     have = int(data.episode_index.max()) + 1
     if start >= have:
@@ -72,11 +94,16 @@ def run_split(cfg: SplitConfig) -> SplitResult:
     if cfg.quality == "medium" and target is None:
         lo, hi = QUALITIES["low"]
         target = int(((data.episode_index >= lo) & (data.episode_index < hi)).sum())
+    return _write(cfg, data, rows, out, {"range": [start, stop]}, target)
+
+
+def _write(cfg: SplitConfig, data: TransitionData, rows: np.ndarray, out: Path, selected: dict,
+           target: int | None) -> SplitResult:
+    """Subsample ``rows`` to at most ``target`` (seeded), record the provenance, write atomically."""
     if target is not None and target < len(rows):
         rng = np.random.default_rng(cfg.seed)
         rows = np.sort(rng.choice(rows, size=target, replace=False))
     sub = data.select(rows)
-    sub.attrs["provenance"] = json.dumps(provenance("split", {**asdict(cfg), "range": [start, stop]},
-                                                    {"data": cfg.data}))
+    sub.attrs["provenance"] = json.dumps(provenance("split", {**asdict(cfg), **selected}, {"data": cfg.data}))
     save_dataset(sub, out)
     return SplitResult(out, len(sub), len(np.unique(sub.episode_index)), sub.top_return(0.1))
