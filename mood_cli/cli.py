@@ -14,12 +14,14 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from .errors import MoodError
+from .graph_cli import graph_app
 from .runs import console
 
 __all__ = ["app", "main"]
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="MOOD-CRL: model-based offline RL with causal normalizing flows, in stages.")
+app.add_typer(graph_app, name="graph")
 
 T = TypeVar("T")
 
