@@ -5,7 +5,7 @@
 #              so a flow can model a move as a shift and carry it to rows it never saw (the paper's test
 #              states s < 45 are the top three rows, absent from the training data)
 #   cell       the paper's state number 15 row + col (0..224): the goal test "cell > 223.5" is one range
-#              test, the termination-rule format of every env, and `mood split --states` reads it
+#              test, the termination-rule format of every env, and the state-range split reads it
 #   a_row      vertical push in [-1, 1]: >= 0 down, < 0 up
 #   a_col      horizontal push in [-1, 1]: >= 0 right, < 0 left
 #              the component of larger magnitude picks the move (ties go to a_row), so a Gaussian policy

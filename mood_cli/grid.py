@@ -11,7 +11,7 @@ over a Box action space) can both use it:
 - observation ``Box(3)`` = ``(row, col, cell)``: row and col make every move a +-1 change of one
   coordinate (learnable, and extrapolable to rows never seen); ``cell`` is the paper's state
   number, so the termination rule "at the goal" is one range test (``cell > 223.5``) in the
-  format every env's rule uses, and ``mood split --states`` reads it directly;
+  format every env's rule uses, and the state-range split (``SplitConfig.states``) reads it;
 - action ``Box(2)`` = ``(a_row, a_col)`` in [-1, 1]^2: the component of larger magnitude picks
   the axis (ties go to the row) and its sign the direction: ``a_row >= 0`` down, ``< 0`` up,
   ``a_col >= 0`` right, ``< 0`` left. :data:`MOVE_ACTIONS` are the canonical unit actions.

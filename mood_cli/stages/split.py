@@ -3,7 +3,7 @@
 ``--quality low`` keeps episodes [0, 2000); ``--quality medium`` keeps [2000, 3000) and
 subsamples its transitions (without replacement, seeded) to the size of the low set,
 as in the paper. ``--episodes START:STOP`` keeps any range; ``--max-rows N`` subsamples.
-``--states START:STOP`` keeps the transitions whose state s_t has a state index in the
+``states="START:STOP"`` keeps the transitions whose state s_t has a state index in the
 range: on ``mood/Grid15x15-v0`` that is the cell number, so ``45:225`` is the paper's
 training set (every row but the top three) and ``0:45`` its test set.
 """
