@@ -14,8 +14,9 @@ import tempfile
 from pathlib import Path
 
 from common import machine
-from mood_cli.stages.collect import CollectConfig, run_collect
 from world_step import real_steps_per_second
+
+from mood_cli.stages.collect import CollectConfig, run_collect
 
 
 def main() -> None:

@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 import torch
-
 from common import GRAPHS, ROOT, machine
+
 from mood_cli.datasets import load_dataset
 from mood_cli.flows import TupleFlow, standardization
 from mood_cli.graphs import load_graph

@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 
 import torch
-
 from common import GRAPHS, ROOT, best_of, machine
+
 from mood_cli.environments import env_facts
 from mood_cli.flows import TupleFlow
 from mood_cli.graphs import load_graph

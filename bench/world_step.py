@@ -15,7 +15,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import torch
-
 from common import best_of, build_worlds, machine
 
 

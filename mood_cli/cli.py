@@ -68,12 +68,15 @@ def collect(
     lr: Annotated[float, typer.Option(help="Collector learning rate (sets how fast data quality rises).")] = 3e-4,
     batch_episodes: Annotated[int, typer.Option(help="Episodes played side by side per update.")] = 16,
     episodes_per_update: Annotated[int, typer.Option(help="Episodes per policy update.")] = 16,
+    exhaustive: Annotated[bool, typer.Option("--exhaustive", help="mood/Grid15x15-v0 only: every (free cell, "
+                                                                  "move) pair once, no agent.")] = False,
     quiet: Quiet = False,
 ) -> None:
     """Record every transition of a REINFORCE agent learning online in the real env (HDF5)."""
     from .stages.collect import CollectConfig, run_collect
     res = _run(lambda: run_collect(CollectConfig(env, episodes, str(output), seed, lr, batch_episodes=batch_episodes,
-                                                 episodes_per_update=episodes_per_update, quiet=quiet)))
+                                                 episodes_per_update=episodes_per_update, quiet=quiet,
+                                                 exhaustive=exhaustive)))
     console.print(f"wrote {res.output}: {res.transitions} transitions, {res.episodes} episodes; mean return "
                   f"first 100 {res.mean_return_first:.1f}, last 100 {res.mean_return_last:.1f} "
                   f"({res.steps_per_second:.0f} steps/s)")
@@ -86,12 +89,15 @@ def split(
     quality: Annotated[str | None, typer.Option(help="low: episodes [0, 2000); medium: [2000, 3000) "
                                                      "subsampled to the size of low.")] = None,
     episodes: Annotated[str | None, typer.Option(help="Any episode range START:STOP.")] = None,
+    states: Annotated[str | None, typer.Option(help="State-index range START:STOP (the grid's cell), "
+                                                    "e.g. 45:225.")] = None,
     max_rows: Annotated[int | None, typer.Option(help="Subsample to at most this many transitions.")] = None,
     seed: Seed = 0,
 ) -> None:
-    """Select an episode range of a data set (deterministic from the seed)."""
+    """Select an episode range (or a state range) of a data set, deterministically from the seed."""
     from .stages.split import SplitConfig, run_split
-    res = _run(lambda: run_split(SplitConfig(str(data), str(output), quality, episodes, max_rows, seed)))
+    res = _run(lambda: run_split(SplitConfig(str(data), str(output), quality, episodes, max_rows, seed,
+                                             states=states)))
     console.print(f"wrote {res.output}: {res.transitions} transitions from {res.episodes} episodes; "
                   f"top-10% episode return {res.top10_return:.1f}")
 
