@@ -17,10 +17,10 @@ GRAPH=graphs/inverted_pendulum.yaml
 $MOOD collect --env InvertedPendulum-v5 --episodes 3000 --seed "$SEED" -o "$R/data.h5" -q
 $MOOD split "$R/data.h5" --quality low -o "$R/low.h5"
 $MOOD split "$R/data.h5" --quality medium --seed "$SEED" -o "$R/medium.h5"
-$MOOD fit-flow "$R/low.h5" --graph "$GRAPH" --epochs "${FLOW_EPOCHS:-60}" --seed "$SEED" -o "$R/flow.pt" -q
-$MOOD fit-mapper "$R/low.h5" --flow "$R/flow.pt" --epochs "${MAPPER_EPOCHS:-40}" --test "$R/medium.h5" \
+$MOOD fit-flow "$R/low.h5" --graph "$GRAPH" --epochs "${FLOW_EPOCHS:-200}" --seed "$SEED" -o "$R/flow.pt" -q
+$MOOD fit-mapper "$R/low.h5" --flow "$R/flow.pt" --epochs "${MAPPER_EPOCHS:-100}" --test "$R/medium.h5" \
   --seed "$SEED" -o "$R/world.pt" -q
-$MOOD train-policy --world "$R/world.pt" --algo reinforce --episodes "${POLICY_EPISODES:-1500}" \
+$MOOD train-policy --world "$R/world.pt" --algo reinforce --episodes "${POLICY_EPISODES:-2000}" \
   --eval-every 100 --seed "$SEED" -o "$R/policy.pt" -q
 $MOOD evaluate "$R/policy.pt" --episodes 20 --json "$R/eval.json"
 $MOOD report "$R/policy" --data "$R/low.h5" -o "$R/report"
