@@ -20,7 +20,7 @@ $MOOD split "$R/data.h5" --quality medium --seed "$SEED" -o "$R/medium.h5"
 $MOOD fit-flow "$R/low.h5" --graph "$GRAPH" --epochs "${FLOW_EPOCHS:-200}" --seed "$SEED" -o "$R/flow.pt" -q
 $MOOD fit-mapper "$R/low.h5" --flow "$R/flow.pt" --epochs "${MAPPER_EPOCHS:-100}" --test "$R/medium.h5" \
   --seed "$SEED" -o "$R/world.pt" -q
-$MOOD train-policy --world "$R/world.pt" --algo reinforce --episodes "${POLICY_EPISODES:-2000}" \
+$MOOD train-policy --world "$R/world.pt" --algo reinforce --episodes "${POLICY_EPISODES:-1500}" \
   --eval-every 100 --seed "$SEED" -o "$R/policy.pt" -q
 $MOOD evaluate "$R/policy.pt" --episodes 20 --json "$R/eval.json"
 $MOOD report "$R/policy" --data "$R/low.h5" -o "$R/report"
