@@ -55,10 +55,15 @@ def main() -> None:
     graph = ROOT / "graphs" / GRAPHS[args.env]
     x = torch.as_tensor(d.tuples())
     n_train = len(x) - int(0.1 * len(x))
-    t_bare = bare_loop(x[:n_train], load_graph(graph).adjacency(), args.epochs, 1024)
-    t = time.perf_counter()
-    run_fit_flow(FitFlowConfig(str(data), str(work / "flow.pt"), str(graph), epochs=args.epochs, quiet=True))
-    t_stage = time.perf_counter() - t
+    adjacency = load_graph(graph).adjacency()
+    bare_loop(x[:n_train], adjacency, 1, 1024)  # warm-up: first-call costs belong to neither side
+    t_bare, t_stage = [], []
+    for i in range(2):  # alternate, so drifting machine speed hits both sides alike
+        t_bare.append(bare_loop(x[:n_train], adjacency, args.epochs, 1024))
+        t = time.perf_counter()
+        run_fit_flow(FitFlowConfig(str(data), str(work / f"flow{i}.pt"), str(graph), epochs=args.epochs, quiet=True))
+        t_stage.append(time.perf_counter() - t)
+    t_bare, t_stage = min(t_bare), min(t_stage)
     rate_bare, rate_stage = n_train * args.epochs / t_bare, n_train * args.epochs / t_stage
     print(f"{args.env}: {len(x)} tuples ({n_train} trained on), {args.epochs} epochs, batch 1024")
     print(f"bare loop   {rate_bare:12,.0f} samples/s")

@@ -132,12 +132,15 @@ class RealEnv:
     """A batch of independent gymnasium envs behind the :class:`~mood_cli.rollouts.BatchEnv` protocol.
 
     Each episode of a batch runs in its own env instance and is stepped only while alive,
-    so there is no autoreset to get wrong: a finished env just stops being stepped.
+    so there is no autoreset to get wrong: a finished env just stops being stepped. The
+    instances are the unwrapped envs (gymnasium's checker and order wrappers cost a third of a
+    step); the time limit, the one wrapper that changes results, is applied by
+    :func:`~mood_cli.rollouts.rollout` at ``max_steps``.
     """
 
     def __init__(self, env_id: str, num_envs: int = 1) -> None:
         self.env_id = env_id
-        self.envs = [make_env(env_id) for _ in range(num_envs)]
+        self.envs = [make_env(env_id).unwrapped for _ in range(num_envs)]
         facts = env_facts(env_id)
         self.obs_dim, self.act_dim = facts["obs_dim"], facts["act_dim"]
         self.action_low = torch.tensor(facts["action_low"])
@@ -146,7 +149,7 @@ class RealEnv:
 
     def reset(self, n: int, seed: int) -> Tensor:
         while len(self.envs) < n:
-            self.envs.append(make_env(self.env_id))
+            self.envs.append(make_env(self.env_id).unwrapped)
         obs = [self.envs[i].reset(seed=seed + i)[0] for i in range(n)]
         return torch.as_tensor(np.stack(obs), dtype=torch.float32)
 

@@ -79,29 +79,37 @@ class TupleFlow(nn.Module):
         """``x = F^{-1}(u)``: base to data space."""
         return self.flow().transform.inv(u) * self.std + self.mean
 
-    def encode_trace(self, x: Tensor) -> tuple[Tensor, list[Tensor]]:
-        """``u = F(x)`` and the input of every layer (``z_0 = standardised x, z_1, ...``)."""
+    def encode_trace(self, x: Tensor) -> tuple[Tensor, list[tuple[Tensor, Any]]]:
+        """``u = F(x)`` and, for every layer, its input and its affine transform at that input."""
         z = self.standardize(x)
         trace = []
         for t in self.flow().transform.transforms:
-            trace.append(z)
-            z = t(z)
+            mt = t.meta(z)
+            trace.append((z, mt))
+            z = mt(z)
         return z, trace
 
-    def decode_near(self, u: Tensor, trace: list[Tensor], passes: int) -> Tensor:
-        """``F^{-1}(u)`` started from a known point: each layer's inverse begins at ``trace``'s input.
+    def decode_near(self, u: Tensor, trace: list[tuple[Tensor, Any]], passes: int) -> tuple[Tensor, Tensor]:
+        r"""``x = F^{-1}(u)`` started from a known point, and :math:`\log p(x)` for free.
 
-        When the trace came from a tuple that agrees with the answer on a set of variables
-        closed under parents (the s and a of ``F(s, a, s, 0)``), only the remaining
-        variables' generations need solving: ``passes`` of them instead of the whole DAG's.
+        When ``trace`` came from a tuple that agrees with the answer on a set of variables
+        closed under parents (the s and a of ``F(s, a, s, 0)``), each layer's inverse only has to
+        solve the remaining variables' generations: ``passes`` of them instead of the whole DAG's,
+        and its first pass reuses the trace's transform. The last pass's affine parameters are
+        exact for every variable (each one's parents were already solved), so their log-scales
+        give the forward log-determinant, and the data-space log density needs no extra pass.
         """
         y = u
-        for t, start in zip(reversed(self.flow().transform.transforms), reversed(trace), strict=True):
-            x = start
-            for _ in range(passes):
-                x = t.meta(x).inv(y)
+        ladj = torch.zeros(u.shape[:-1], device=u.device)
+        for t, (_, mt) in zip(reversed(self.flow().transform.transforms), reversed(trace), strict=True):
+            x = mt.inv(y)
+            for _ in range(passes - 1):
+                mt = t.meta(x)
+                x = mt.inv(y)
+            ladj = ladj + mt.log_abs_det_jacobian(x, y)
             y = x
-        return y * self.std + self.mean
+        log_p = self.flow().base.log_prob(u) + ladj - torch.log(self.std).sum()
+        return y * self.std + self.mean, log_p
 
     def log_prob_standardized(self, z: Tensor) -> Tensor:
         return self.flow().log_prob(z)

@@ -112,11 +112,11 @@ class FlowWorld(WorldModel):
         n, m = self.obs_dim, self.act_dim
         if self.passes is not None and len(self.mapper.config["outputs"]) == self.flow.config["features"] - n - m:
             u_tilde, trace = self.flow.encode_trace(perturbed(s, a))
-            x_hat = self.flow.decode_near(self.mapper(u_tilde), trace, self.passes)
+            x_hat, log_p = self.flow.decode_near(self.mapper(u_tilde), trace, self.passes)
         else:
             x_hat = self.flow.decode(self.mapper(self.flow.encode(perturbed(s, a))))
-        nxt, r = x_hat[:, n + m:2 * n + m], x_hat[:, -1]
-        return nxt, r, self.flow.log_prob(x_hat)
+            log_p = self.flow.log_prob(x_hat)
+        return x_hat[:, n + m:2 * n + m], x_hat[:, -1], log_p
 
     def to_checkpoint(self) -> dict[str, Any]:
         return {"world_kind": self.kind, "facts": self.facts, **self.flow.to_checkpoint(),

@@ -79,5 +79,7 @@ def test_fast_inverse_matches_the_full_inverse(ip_world):
     s, a = blob["start_states"][:32], torch.rand(32, 1) * 6 - 3
     with torch.no_grad():
         full = world.flow.decode(world.mapper(world.flow.encode(perturbed(s, a))))
-        nxt, r, _ = world.predict(s, a)
+        nxt, r, logp = world.predict(s, a)
+        logp_full = world.flow.log_prob(full)
     assert torch.allclose(nxt, full[:, 5:9], atol=1e-5) and torch.allclose(r, full[:, 9], atol=1e-5)
+    assert torch.allclose(logp, logp_full, atol=1e-3), "log p from the last pass must equal the flow's density"

@@ -45,7 +45,7 @@ class FitFlowConfig:
     seed: int = 0
     device: str = "cpu"
     quiet: bool = False
-    eval_rows: int = 10_000
+    eval_rows: int = 4096
     checkpoint_every: int = 50
     resume: bool = False
 
