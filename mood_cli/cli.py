@@ -191,6 +191,8 @@ def train_policy(
                                                               "(default: the world's stored c).")] = None,
     max_steps: Annotated[int | None, typer.Option(help="Model episode time limit (default: the env's).")] = None,
     alpha: Annotated[float | None, typer.Option(help="OptiDICE's divergence weight (default 0.1).")] = None,
+    setting: Annotated[str | None, typer.Option(help="A label recorded in config.yaml for `mood report --grid`, "
+                                                     "e.g. ppo-low, online-ppo, optidice-low.")] = None,
     device: Device = "cpu",
     quiet: Quiet = False,
     resume: Resume = False,
@@ -199,7 +201,8 @@ def train_policy(
     from .stages.train_policy import TrainPolicyConfig, run_train_policy
     res = _run(lambda: run_train_policy(TrainPolicyConfig(
         str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
-        batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume)))
+        batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume,
+        setting)))
     console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:.1f} "
                   f"+- {res.final_real_se:.1f} (best {res.best_real_return:.1f})")
 
@@ -223,15 +226,20 @@ def evaluate(
 
 @app.command()
 def report(
-    runs: Annotated[list[Path], typer.Argument(help="Run folders of `mood train-policy`.")],
+    runs: Annotated[list[Path] | None, typer.Argument(help="Run folders of `mood train-policy`.")] = None,
     output: Annotated[Path, typer.Option("-o", "--output", help="Report folder.")] = Path("report"),
     data: Annotated[Path | None, typer.Option(help="Training data set, for the top-10% line.")] = None,
     random_episodes: Annotated[int, typer.Option(help="Episodes for the random-policy row (0: skip).")] = 20,
+    grid: Annotated[Path | None, typer.Option(help="Instead of RUNS: an experiment folder of "
+                                                   "examples/Makefile; draws the paper's figure and table.")] = None,
 ) -> None:
-    """Aggregate runs into a results table (Markdown, CSV) and a learning-curve PNG."""
-    from .reporting import ReportConfig, run_report
-    res = _run(lambda: run_report(ReportConfig([str(r) for r in runs], str(output),
-                                               str(data) if data else None, random_episodes)))
+    """Aggregate runs into a results table (Markdown, CSV) and learning curves (PNG)."""
+    from .reporting import ReportConfig, run_grid_report, run_report
+    if grid is not None:
+        res = _run(lambda: run_grid_report(str(grid), str(output)))
+    else:
+        res = _run(lambda: run_report(ReportConfig([str(r) for r in runs or []], str(output),
+                                                   str(data) if data else None, random_episodes)))
     typer.echo(res.table_markdown)
     typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
 

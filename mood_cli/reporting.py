@@ -19,7 +19,7 @@ import yaml
 from .artifacts import atomic_write
 from .errors import MoodError
 
-__all__ = ["ReportConfig", "ReportResult", "run_report", "read_run", "mean_se"]
+__all__ = ["ReportConfig", "ReportResult", "run_report", "run_grid_report", "read_run", "mean_se", "PAPER"]
 
 
 @dataclass
@@ -131,6 +131,146 @@ def _plot(groups: dict[str, list[dict]], top: float | None, env_id: str, path: P
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+# --- the paper's figure: envs x settings x methods ------------------------------------------------------------
+
+SETTINGS = ("reinforce-low", "ppo-low", "ppo-medium")
+METHODS = ("Online", "MOOD-CRL", "MOOD-RL", "MOPO", "MLP", "OptiDICE")
+COLORS = {"Online": "tab:blue", "MOOD-CRL": "tab:red", "MOOD-RL": "tab:orange", "MOPO": "black",
+          "MLP": "tab:green", "OptiDICE": "tab:purple"}
+# The paper's final returns, read off its figure by eye (REFERENCE section 1), for side-by-side tables.
+PAPER = {
+    ("InvertedPendulum", "reinforce-low"): (490, 420, 340, 55, 40, 215, 150),
+    ("InvertedPendulum", "ppo-low"): (775, 760, 560, 510, 190, 170, 150),
+    ("InvertedPendulum", "ppo-medium"): (775, 935, 960, 20, 20, 120, 220),
+    ("Hopper", "reinforce-low"): (245, 285, 235, 195, 70, 120, 140),
+    ("Hopper", "ppo-low"): (565, 280, 215, 215, 55, 120, 140),
+    ("Hopper", "ppo-medium"): (565, 400, 310, 270, 45, 200, 200),
+    ("Walker2d", "reinforce-low"): (285, 235, 65, 0, 0, 275, 145),
+    ("Walker2d", "ppo-low"): (245, 280, 185, 0, 0, 190, 145),
+    ("Walker2d", "ppo-medium"): (245, 245, 225, 0, 8, 265, 370),
+    ("HalfCheetah", "reinforce-low"): (450, 170, -120, -340, 490, 0, 0),
+    ("HalfCheetah", "ppo-low"): (340, 620, -70, 270, 10, 0, 0),
+    ("HalfCheetah", "ppo-medium"): (340, 260, 75, 80, 240, 0, 80),
+}
+
+
+def _columns(cfg: dict) -> list[str]:
+    """The settings a run belongs to: Online serves every column of its algorithm, OptiDICE every
+    column of its data quality (neither depends on the other axis)."""
+    method, algo, setting = cfg.get("method"), cfg.get("algo"), str(cfg.get("setting") or "")
+    if method == "Online":
+        return [s for s in SETTINGS if s.startswith(f"{algo}-")]
+    if method == "OptiDICE":
+        return [s for s in SETTINGS if s.endswith("-" + setting.rsplit("-", 1)[-1])]
+    return [setting] if setting in SETTINGS else []
+
+
+def run_grid_report(root: str, output: str) -> ReportResult:
+    """The paper's figure (rows envs, columns settings, one colour per method) and table from an
+    experiment folder laid out by ``examples/Makefile`` (``ROOT/<Env>/...``, runs tagged ``--setting``)."""
+    root_path = Path(root)
+    if not root_path.is_dir():
+        raise MoodError(f"experiment folder {root} does not exist: run examples/Makefile first")
+    cells: dict[tuple[str, str, str], list[dict]] = {}
+    for cfg_path in sorted(root_path.rglob("config.yaml")):
+        cfg = yaml.safe_load(cfg_path.read_text()) or {}
+        if "method" not in cfg or not (cfg_path.parent / "metrics.csv").is_file():
+            continue
+        run = read_run(cfg_path.parent)
+        env = str(run["env"]).split("-v")[0]
+        for setting in _columns(cfg):
+            cells.setdefault((env, setting, run["method"]), []).append(run)
+    if not cells:
+        raise MoodError(f"no train-policy runs tagged with --setting under {root}: run examples/Makefile")
+    envs = sorted({k[0] for k in cells}, key=lambda e: [*PAPER_ENVS, e].index(e))
+    tops = {}
+    for env in envs:
+        for q in ("low", "medium"):
+            path = root_path / env / f"{q}.h5"
+            if path.is_file():
+                from .datasets import load_dataset
+                tops[(env, q)] = load_dataset(path).top_return(0.1)
+    rows, md = [], io.StringIO()
+    md.write("| env | setting | " + " | ".join(METHODS) + " | top 10% of data |\n")
+    md.write("|---|---|" + "---|" * (len(METHODS) + 1) + "\n")
+    for env in envs:
+        for setting in SETTINGS:
+            paper = PAPER.get((env, setting))
+            line = [env, setting]
+            for i, method in enumerate(METHODS):
+                rs = cells.get((env, setting, method), [])
+                if rs:
+                    m, se = mean_se([r["curve"][-1][1] for r in rs])
+                    rows.append({"env": env, "setting": setting, "method": method, "return": m, "se": se,
+                                 "seeds": len(rs), "episodes": rs[0]["curve"][-1][0],
+                                 "paper": paper[i] if paper else ""})
+                    cell = f"{m:.0f} +- {se:.0f} ({len(rs)})"
+                else:
+                    cell = "-"
+                line.append(cell + (f" [paper {paper[i]}]" if paper else ""))
+            top = tops.get((env, setting.split("-")[1]))
+            line.append(("-" if top is None else f"{top:.0f}") + (f" [paper {paper[-1]}]" if paper else ""))
+            md.write("| " + " | ".join(line) + " |\n")
+    out = Path(output)
+    out.mkdir(parents=True, exist_ok=True)
+    table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "figure.png"
+    with atomic_write(table_path) as tmp:
+        tmp.write_text(md.getvalue())
+    with atomic_write(csv_path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["env", "setting", "method", "return", "se", "seeds", "episodes", "paper"])
+        w.writeheader()
+        w.writerows(rows)
+    _grid_figure(cells, tops, envs, plot_path)
+    return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows)
+
+
+PAPER_ENVS = ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")
+
+
+def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(envs), len(SETTINGS), figsize=(13, 3.2 * len(envs)), dpi=110, squeeze=False)
+    for i, env in enumerate(envs):
+        for j, setting in enumerate(SETTINGS):
+            ax = axes[i][j]
+            for method in METHODS:
+                rs = cells.get((env, setting, method))
+                if not rs:
+                    continue
+                xs = sorted({x for r in rs for x, _ in r["curve"]})
+                stats = [mean_se([dict(r["curve"])[x] for r in rs if x in dict(r["curve"])]) for x in xs]
+                m = [s[0] for s in stats]
+                se = [s[1] for s in stats]
+                ax.plot(xs, m, color=COLORS[method], label=method, lw=1.4)
+                ax.fill_between(xs, [a - b for a, b in zip(m, se, strict=True)],
+                                [a + b for a, b in zip(m, se, strict=True)], color=COLORS[method], alpha=0.15)
+            top = tops.get((env, setting.split("-")[1]))
+            if top is not None:
+                ax.axhline(top, color="k", lw=2, label="top 10% of data")
+            ax.set_title(f"{env}: {setting.replace('-', ' (')} data)", fontsize=9)
+            ax.grid(alpha=0.3)
+            if i == len(envs) - 1:
+                ax.set_xlabel("policy-training episodes")
+            if j == 0:
+                ax.set_ylabel("average real return")
+    handles, labels = [], []
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    height = 3.2 * len(envs)
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / height))
     with atomic_write(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)

@@ -118,6 +118,7 @@ def test_soft_chi2_conjugate_is_smooth_at_zero():
 
 
 def _train(tmp_path, name, **kw):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     out = tmp_path / f"{name}.pt"
     res = run_train_policy(TrainPolicyConfig(str(out), episodes=4, batch_episodes=2, eval_every=2, eval_episodes=2,
                                              max_steps=25, quiet=True, **kw))
@@ -133,6 +134,21 @@ def test_every_algorithm_in_every_world_on_inverted_pendulum(worlds, tmp_path, a
     for kind in KINDS:
         assert _train(tmp_path, f"{kind}_{algo}", world=str(worlds[kind]), algo=algo).method == labels[kind]
     assert _train(tmp_path, f"online_{algo}", env="InvertedPendulum-v5", algo=algo).method == "Online"
+
+
+def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
+    from mood_cli.reporting import run_grid_report
+
+    root = tmp_path / "exp"
+    _train(root / "a", "crl", world=str(worlds["causal"]), algo="ppo", setting="ppo-low")
+    _train(root / "b", "online", env="InvertedPendulum-v5", algo="ppo", setting="online-ppo")
+    _train(root / "c", "optidice", data=str(ip_data), algo="optidice", setting="optidice-low")
+    res = run_grid_report(str(root), str(tmp_path / "report"))
+    cells = {(r["setting"], r["method"]) for r in res.rows}
+    # Online serves both PPO columns; OptiDICE both low-data columns; MOOD-CRL only its own
+    assert cells == {("ppo-low", "MOOD-CRL"), ("ppo-low", "Online"), ("ppo-medium", "Online"),
+                     ("reinforce-low", "OptiDICE"), ("ppo-low", "OptiDICE")}
+    assert "[paper 760]" in res.table_markdown and res.plot_path.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_optidice_learns_from_data_alone(ip_data, tmp_path):

@@ -55,6 +55,7 @@ class TrainPolicyConfig:
     device: str = "cpu"
     quiet: bool = False
     resume: bool = False
+    setting: str | None = None
 
 
 @dataclass
