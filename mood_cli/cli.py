@@ -31,6 +31,10 @@ Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
 Resume = Annotated[bool, typer.Option("--resume", help="Continue a killed run from its run folder's resume.pt "
                                                        "(same options); starts fresh when there is none.")]
 Output = Annotated[Path, typer.Option("-o", "--output", help="Output file.")]
+Lr = Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")]
+WeightDecay = Annotated[float, typer.Option(help="L2 weight regularisation.")]
+BatchSize = Annotated[int, typer.Option(help="Minibatch size.")]
+CheckpointEvery = Annotated[int, typer.Option(help="Write resume.pt every N epochs (0: never).")]
 
 
 def _run(fn: Callable[[], T]) -> T:
@@ -112,12 +116,12 @@ def fit_flow(
     epochs: Annotated[int, typer.Option(help="Passes over the data (paper: 2000).")] = 2000,
     transforms: Annotated[int, typer.Option(help="Autoregressive transforms (paper: 5).")] = 5,
     hidden: Annotated[str, typer.Option(help="Conditioner layer sizes (paper: 64,64,64).")] = "64,64,64",
-    lr: Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")] = 1e-4,
-    weight_decay: Annotated[float, typer.Option(help="L2 weight regularisation.")] = 1e-5,
-    batch_size: Annotated[int, typer.Option(help="Minibatch size.")] = 1024,
+    lr: Lr = 1e-4,
+    weight_decay: WeightDecay = 1e-5,
+    batch_size: BatchSize = 1024,
     noise: Annotated[float, typer.Option(help="Std of the Gaussian noise added to standardised tuples.")] = 0.05,
     holdout: Annotated[float, typer.Option(help="Fraction of tuples held out for the log-likelihood.")] = 0.1,
-    checkpoint_every: Annotated[int, typer.Option(help="Write resume.pt every N epochs (0: never).")] = 50,
+    checkpoint_every: CheckpointEvery = 50,
     seed: Seed = 0,
     device: Device = "cpu",
     quiet: Quiet = False,
@@ -147,15 +151,15 @@ def fit_mapper(
     test: Annotated[Path | None, typer.Option(help="A second data set to report one-step errors on.")] = None,
     epochs: Annotated[int, typer.Option(help="Passes over the data (paper: 1000; mopo: the maximum).")] = 1000,
     hidden: Annotated[str, typer.Option(help="Layer sizes of G or the MLP.")] = "512,512,512,512",
-    lr: Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")] = 1e-4,
-    weight_decay: Annotated[float, typer.Option(help="L2 weight regularisation.")] = 1e-5,
-    batch_size: Annotated[int, typer.Option(help="Minibatch size.")] = 1024,
+    lr: Lr = 1e-4,
+    weight_decay: WeightDecay = 1e-5,
+    batch_size: BatchSize = 1024,
     logp_quantile: Annotated[float, typer.Option(help="Default truncation threshold c: this quantile of "
                                                       "the training tuples' log-likelihood.")] = 0.01,
     mopo_arch: Annotated[str, typer.Option(help="MOPO ensemble: published (7 x 4x200 swish, 5 elites) or paper "
                                                 "(1 x 4x512 ELU).")] = "published",
     mopo_penalty: Annotated[float, typer.Option(help="MOPO reward penalty lambda.")] = 1.0,
-    checkpoint_every: Annotated[int, typer.Option(help="Write resume.pt every N epochs (0: never).")] = 50,
+    checkpoint_every: CheckpointEvery = 50,
     seed: Seed = 0,
     device: Device = "cpu",
     quiet: Quiet = False,
@@ -242,6 +246,23 @@ def report(
                                                    str(data) if data else None, random_episodes)))
     typer.echo(res.table_markdown)
     typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
+
+
+@app.command("grid-errors")
+def grid_errors(
+    world: Annotated[list[str], typer.Option(help="LABEL=WORLD.pt of `mood fit-mapper` (any --kind); repeat it, "
+                                                  "e.g. --world CNF=world.pt --world MLP=mlp.pt.")],
+    data: Annotated[Path, typer.Option(help="The grid's exhaustive data set (`mood collect --exhaustive`).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("grid-errors"),
+    baseline: Annotated[str | None, typer.Option(help="Label the ratio divides by (default: the last "
+                                                      "--world).")] = None,
+) -> None:
+    """The paper's grid experiment: L1 next-cell error per state and action (heatmaps, seen/unseen means)."""
+    from .grid_errors import GridErrorsConfig, parse_world_spec, run_grid_errors
+    res = _run(lambda: run_grid_errors(GridErrorsConfig([parse_world_spec(w) for w in world], str(data),
+                                                        str(output), baseline)))
+    typer.echo(res.table_markdown)
+    typer.echo(f"wrote {res.table_path}, {res.csv_path}, {res.pairs_csv_path} and {res.plot_path}")
 
 
 def main() -> None:

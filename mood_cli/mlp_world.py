@@ -14,7 +14,6 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from .flows import standardization
 from .policies import mlp
 from .world_models import WORLD_KINDS, WorldModel
 
@@ -37,17 +36,7 @@ class MLPWorld(WorldModel):
         n, m = self.obs_dim, self.act_dim
         self.config = {"hidden": list(hidden), "activation": activation}
         self.net = mlp(n + m, n + 1, hidden, activation)
-        for k, size in (("in_mean", n + m), ("out_mean", n + 1)):
-            self.register_buffer(k, torch.zeros(size))
-            self.register_buffer(k.replace("mean", "std"), torch.ones(size))
-        if stats is not None:
-            for k, v in stats.items():
-                getattr(self, k).copy_(v)
-
-    @staticmethod
-    def statistics(inputs: Tensor, targets: Tensor) -> dict[str, Tensor]:
-        (im, isd), (om, osd) = standardization(inputs), standardization(targets)
-        return {"in_mean": im, "in_std": isd, "out_mean": om, "out_std": osd}
+        self.register_io_stats(stats)
 
     def standardized_output(self, s: Tensor, a: Tensor) -> Tensor:
         return self.net((torch.cat([s, a], dim=1) - self.in_mean) / self.in_std)

@@ -24,7 +24,6 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from .errors import MoodError
-from .flows import standardization
 from .mlp_world import mlp_targets
 from .world_models import WORLD_KINDS, WorldModel
 
@@ -95,12 +94,7 @@ class MopoWorld(WorldModel):
         self.ensemble = GaussianEnsemble(n + m, n + 1, arch["members"], arch["hidden"], arch["activation"])
         self.register_buffer("elites", torch.as_tensor(elites if elites is not None else
                                                        list(range(arch["elites"])), dtype=torch.long))
-        for k, size in (("in_mean", n + m), ("out_mean", n + 1)):
-            self.register_buffer(k, torch.zeros(size))
-            self.register_buffer(k.replace("mean", "std"), torch.ones(size))
-        if stats is not None:
-            for k, v in stats.items():
-                getattr(self, k).copy_(v)
+        self.register_io_stats(stats)
         self.penalty = float(penalty)
 
     def standardize_input(self, s: Tensor, a: Tensor) -> Tensor:
@@ -151,11 +145,9 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
     if len(x_all) - n_hold < 2:
         raise MoodError("too few transitions to fit the MOPO ensemble: collect more data")
     tr, ho = perm[n_hold:], perm[:n_hold]
-    (im, isd), (om, osd) = standardization(x_all[tr]), standardization(y_all[tr])
-    for k, v in {"in_mean": im, "in_std": isd, "out_mean": om, "out_std": osd}.items():
-        getattr(world, k).copy_(v)
-    x = (x_all - im) / isd
-    y = (y_all - om) / osd
+    world.set_io_stats(world.io_statistics(x_all[tr], y_all[tr]))
+    x = (x_all - world.in_mean) / world.in_std
+    y = (y_all - world.out_mean) / world.out_std
     ens = world.ensemble
     members = ens.members
     opt = torch.optim.Adam(ens.parameters(), lr=lr, weight_decay=weight_decay)

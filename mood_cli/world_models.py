@@ -47,6 +47,26 @@ class WorldModel(nn.Module):
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
         raise NotImplementedError
 
+    def register_io_stats(self, stats: dict[str, Tensor] | None = None) -> None:
+        """Buffers standardising the (s, a) inputs and (s' - s, r) targets of a regression world."""
+        n, m = self.obs_dim, self.act_dim
+        for k, size in (("in_mean", n + m), ("out_mean", n + 1)):
+            self.register_buffer(k, torch.zeros(size))
+            self.register_buffer(k.replace("mean", "std"), torch.ones(size))
+        if stats is not None:
+            self.set_io_stats(stats)
+
+    def set_io_stats(self, stats: dict[str, Tensor]) -> None:
+        for k, v in stats.items():
+            getattr(self, k).copy_(v)
+
+    @staticmethod
+    def io_statistics(inputs: Tensor, targets: Tensor) -> dict[str, Tensor]:
+        from .flows import standardization
+
+        (im, isd), (om, osd) = standardization(inputs), standardization(targets)
+        return {"in_mean": im, "in_std": isd, "out_mean": om, "out_std": osd}
+
     def predict_mean(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """The model's point prediction (no sampling, no reward penalty), for one-step errors."""
         return self.predict(s, a)

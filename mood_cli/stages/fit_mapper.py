@@ -201,7 +201,7 @@ def build_mlp_world(cfg: FitMapperConfig, data: TransitionData, device: torch.de
     facts = world_facts(data, None)
     s, a, s2, r = _tensors(data, device)
     inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r)
-    world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.statistics(inputs, targets)).to(device)
+    world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.io_statistics(inputs, targets)).to(device)
     y = (targets - world.out_mean) / world.out_std
     run, state = open_run(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
 
