@@ -66,11 +66,6 @@ class TransitionData:
     def env_id(self) -> str | None:
         return self.attrs.get("env_id")
 
-    def episode_ids(self) -> np.ndarray:
-        """The distinct episode indices in order of appearance."""
-        _, first = np.unique(self.episode_index, return_index=True)
-        return self.episode_index[np.sort(first)]
-
     def episode_starts(self) -> np.ndarray:
         """The observations at step 0 of an episode (the start-state distribution)."""
         return self.observations[self.step_index == 0]

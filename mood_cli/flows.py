@@ -30,7 +30,7 @@ from zuko.flows.autoregressive import MaskedAutoregressiveTransform
 
 from .policies import ACTIVATIONS
 
-__all__ = ["TupleFlow"]
+__all__ = ["TupleFlow", "standardization"]
 
 
 class TupleFlow(nn.Module):
@@ -138,5 +138,3 @@ def standardization(x: Tensor) -> tuple[Tensor, Tensor]:
     std = torch.where(std > 1e-6 * (1 + mean.abs()), std, torch.ones_like(std))
     return mean, std
 
-
-__all__ += ["standardization"]

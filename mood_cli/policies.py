@@ -15,7 +15,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-__all__ = ["RunningNorm", "GaussianPolicy", "mlp", "ACTIVATIONS"]
+__all__ = ["RunningNorm", "GaussianPolicy", "UniformPolicy", "mlp", "ACTIVATIONS"]
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {
     "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU, "silu": nn.SiLU,
@@ -124,5 +124,3 @@ class UniformPolicy(nn.Module):
     def to_env(self, raw: Tensor) -> Tensor:
         return self.low + (raw + 1.0) * 0.5 * (self.high - self.low)
 
-
-__all__ += ["UniformPolicy"]

@@ -13,6 +13,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -105,6 +106,16 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows)
 
 
+def _band(ax: Any, runs: list[dict], label: str, color: str | None) -> None:
+    """Mean real return over seeds against episodes, with a standard-error band."""
+    xs = sorted({x for r in runs for x, _ in r["curve"]})
+    curves = [dict(r["curve"]) for r in runs]
+    stats = [mean_se([c[x] for c in curves if x in c]) for x in xs]
+    m = [a for a, _ in stats]
+    (line,) = ax.plot(xs, m, label=label, color=color, lw=1.4)
+    ax.fill_between(xs, [a - b for a, b in stats], [a + b for a, b in stats], color=line.get_color(), alpha=0.18)
+
+
 def _plot(groups: dict[str, list[dict]], top: float | None, env_id: str, path: Path,
           random_return: float | None) -> None:
     import matplotlib
@@ -114,13 +125,7 @@ def _plot(groups: dict[str, list[dict]], top: float | None, env_id: str, path: P
 
     fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
     for label, rs in groups.items():
-        xs = sorted({x for r in rs for x, _ in r["curve"]})
-        stats = [mean_se([dict(r["curve"])[x] for r in rs if x in dict(r["curve"])]) for x in xs]
-        m = [s[0] for s in stats]
-        se = [s[1] for s in stats]
-        (line,) = ax.plot(xs, m, label=f"{label}, {len(rs)} seed(s)")
-        ax.fill_between(xs, [a - b for a, b in zip(m, se, strict=True)],
-                        [a + b for a, b in zip(m, se, strict=True)], color=line.get_color(), alpha=0.2)
+        _band(ax, rs, f"{label}, {len(rs)} seed(s)", None)
     if top is not None:
         ax.axhline(top, color="k", lw=1.5, label="top 10% of data")
     if random_return is not None:
@@ -244,15 +249,8 @@ def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path) -> None:
             ax = axes[i][j]
             for method in METHODS:
                 rs = cells.get((env, setting, method))
-                if not rs:
-                    continue
-                xs = sorted({x for r in rs for x, _ in r["curve"]})
-                stats = [mean_se([dict(r["curve"])[x] for r in rs if x in dict(r["curve"])]) for x in xs]
-                m = [s[0] for s in stats]
-                se = [s[1] for s in stats]
-                ax.plot(xs, m, color=COLORS[method], label=method, lw=1.4)
-                ax.fill_between(xs, [a - b for a, b in zip(m, se, strict=True)],
-                                [a + b for a, b in zip(m, se, strict=True)], color=COLORS[method], alpha=0.15)
+                if rs:
+                    _band(ax, rs, method, COLORS[method])
             top = tops.get((env, setting.split("-")[1]))
             if top is not None:
                 ax.axhline(top, color="k", lw=2, label="top 10% of data")

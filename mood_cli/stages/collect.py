@@ -9,6 +9,7 @@ With ``exhaustive`` (``mood/Grid15x15-v0`` only) no agent plays: the data holds 
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -88,7 +89,6 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
                     "return_last100": recent, "steps": int(lengths.sum()), **stats})
         bar.advance(batch.n, f"return(last 100) {recent:8.1f}")
 
-    import time
     t0 = time.time()
     with progress(f"collect {cfg.env}", cfg.episodes, cfg.quiet) as bar:
         TrainLoop(env, agent, cfg.episodes, cfg.seed).run(record)
@@ -111,7 +111,6 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
 
 def _collect_exhaustive(cfg: CollectConfig, out: Path) -> CollectResult:
     """Every (free cell, move) pair of the grid once; ``timeouts`` marks the cut after one step."""
-    import time
     if cfg.env != GRID_ID:
         raise MoodError(f"--exhaustive enumerates every state-action pair of a discrete env and only {GRID_ID} "
                         f"has one: drop --exhaustive to collect on {cfg.env}")

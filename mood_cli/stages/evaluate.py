@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
+import torch
+
 from ..artifacts import atomic_write, load_checkpoint
 from ..environments import RealEnv, env_facts
 from ..errors import MoodError
@@ -36,7 +38,6 @@ def run_evaluate(cfg: EvaluateConfig) -> tuple[str, EvalResult]:
             raise MoodError("--random needs --env ENV")
         env_id = cfg.env
         facts = env_facts(env_id)
-        import torch
         policy = UniformPolicy(torch.tensor(facts["action_low"]), torch.tensor(facts["action_high"]), cfg.seed)
     else:
         blob = load_checkpoint(cfg.policy, "policy")
