@@ -20,6 +20,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -31,6 +32,8 @@ from zuko.flows.autoregressive import MaskedAutoregressiveTransform
 from .policies import ACTIVATIONS
 
 __all__ = ["TupleFlow", "standardization"]
+
+_LOG_SLOPE = abs(math.log(1e-3))  # zuko MonotonicAffineTransform's default minimum slope
 
 
 class TupleFlow(nn.Module):
@@ -73,41 +76,86 @@ class TupleFlow(nn.Module):
 
     def encode(self, x: Tensor) -> Tensor:
         """``u = F(x)``: data to base space (one pass)."""
-        return self.flow().transform(self.standardize(x))
+        return self.encode_trace(x)[0]
 
-    def decode(self, u: Tensor) -> Tensor:
-        """``x = F^{-1}(u)``: base to data space."""
-        return self.flow().transform.inv(u) * self.std + self.mean
+    def layer_weights(self) -> list[list[tuple[Tensor, Tensor, nn.Module | None]]]:
+        """Every layer's MADE as ``(W * mask, b, activation)`` triples, for the fused passes below.
 
-    def encode_trace(self, x: Tensor) -> tuple[Tensor, list[tuple[Tensor, Any]]]:
-        """``u = F(x)`` and, for every layer, its input and its affine transform at that input."""
+        The last linear's rows are reordered from zuko's interleaved ``(shift_i, scale_i)`` to
+        ``[shift | scale]``, so one matrix product gives both halves as contiguous blocks.
+        """
+        layers = []
+        for t in self.flow.transform.transforms:
+            mods = list(t.hyper)
+            triples = []
+            for k, lin in enumerate(mods):
+                if not isinstance(lin, nn.Linear):
+                    continue
+                w, b = lin.mask * lin.weight, lin.bias
+                act = mods[k + 1] if k + 1 < len(mods) else None
+                if act is None:
+                    w, b = torch.cat([w[0::2], w[1::2]]), torch.cat([b[0::2], b[1::2]])
+                triples.append((w, b, act))
+            layers.append(triples)
+        return layers
+
+    @staticmethod
+    def affine(made: list[tuple[Tensor, Tensor, nn.Module | None]], z: Tensor) -> tuple[Tensor, Tensor]:
+        r"""One layer's affine parameters at ``z``: shift ``b`` and log-scale ``l``.
+
+        zuko's :class:`MonotonicAffineTransform` bounds the raw scale ``a`` as
+        :math:`l = a / (1 + |a| / |\log \text{slope}|)` (slope ``1e-3``), so the forward is
+        ``y = z e^l + b`` and the inverse ``z = (y - b) / e^l``.
+        """
+        h = z
+        for w, b, act in made:
+            h = torch.addmm(b, h, w.t())
+            if act is not None:
+                h = act(h)
+        shift, a = h.chunk(2, dim=-1)
+        return shift, a / (1 + a.abs() / _LOG_SLOPE)
+
+    def encode_trace(self, x: Tensor) -> tuple[Tensor, list[tuple[Tensor, Tensor]]]:
+        """``u = F(x)`` and, for every layer, its affine parameters (shift, log-scale) at its input."""
         z = self.standardize(x)
         trace = []
-        for t in self.flow().transform.transforms:
-            mt = t.meta(z)
-            trace.append((z, mt))
-            z = mt(z)
+        for made in self.layer_weights():
+            shift, log_scale = self.affine(made, z)
+            trace.append((shift, log_scale))
+            z = z * log_scale.exp() + shift
         return z, trace
 
-    def decode_near(self, u: Tensor, trace: list[tuple[Tensor, Any]], passes: int) -> tuple[Tensor, Tensor]:
+    def decode(self, u: Tensor) -> Tensor:
+        """``x = F^{-1}(u)``: base to data space, each layer solved in its ``passes`` sweeps."""
+        y = u
+        for made, t in zip(reversed(self.layer_weights()), reversed(self.flow.transform.transforms), strict=True):
+            y, _ = self._solve(made, y, self.affine(made, torch.zeros_like(y)), t.passes)
+        return y * self.std + self.mean
+
+    def _solve(self, made: list, y: Tensor, params: tuple[Tensor, Tensor], passes: int) -> tuple[Tensor, Tensor]:
+        """Invert one layer from a first guess of its parameters: ``passes`` fixed-point sweeps."""
+        shift, log_scale = params
+        x = (y - shift) / log_scale.exp()
+        for _ in range(passes - 1):
+            shift, log_scale = self.affine(made, x)
+            x = (y - shift) / log_scale.exp()
+        return x, log_scale
+
+    def decode_near(self, u: Tensor, trace: list[tuple[Tensor, Tensor]], passes: int) -> tuple[Tensor, Tensor]:
         r"""``x = F^{-1}(u)`` started from a known point, and :math:`\log p(x)` for free.
 
         When ``trace`` came from a tuple that agrees with the answer on a set of variables
         closed under parents (the s and a of ``F(s, a, s, 0)``), each layer's inverse only has to
         solve the remaining variables' generations: ``passes`` of them instead of the whole DAG's,
-        and its first pass reuses the trace's transform. The last pass's affine parameters are
+        and its first pass reuses the trace's parameters. The last pass's affine parameters are
         exact for every variable (each one's parents were already solved), so their log-scales
         give the forward log-determinant, and the data-space log density needs no extra pass.
         """
         y = u
         ladj = torch.zeros(u.shape[:-1], device=u.device)
-        for t, (_, mt) in zip(reversed(self.flow().transform.transforms), reversed(trace), strict=True):
-            x = mt.inv(y)
-            for _ in range(passes - 1):
-                mt = t.meta(x)
-                x = mt.inv(y)
-            ladj = ladj + mt.log_abs_det_jacobian(x, y)
-            y = x
+        for made, params in zip(reversed(self.layer_weights()), reversed(trace), strict=True):
+            y, log_scale = self._solve(made, y, params, passes)
+            ladj = ladj + log_scale.sum(-1)
         log_p = self.flow().base.log_prob(u) + ladj - torch.log(self.std).sum()
         return y * self.std + self.mean, log_p
 

@@ -82,7 +82,8 @@ class GaussianPolicy(nn.Module):
 
     def dist(self, obs: Tensor) -> torch.distributions.Normal:
         mu = self.mu(self.norm(obs))
-        return torch.distributions.Normal(mu, self.log_std.exp().expand_as(mu))
+        # No argument validation: it costs ~10 small ops per call; a NaN policy is caught by the loss check.
+        return torch.distributions.Normal(mu, self.log_std.exp().expand_as(mu), validate_args=False)
 
     def log_prob(self, obs: Tensor, raw: Tensor) -> Tensor:
         return self.dist(obs).log_prob(raw).sum(-1)

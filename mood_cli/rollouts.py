@@ -78,58 +78,53 @@ class Policy(Protocol):
     def to_env(self, raw: Tensor) -> Tensor: ...
 
 
-class _Buffers:
-    """(T, N, ...) step buffers that grow by doubling, so short episodes cost short buffers."""
-
-    def __init__(self, n: int, shapes: dict[str, tuple[tuple[int, ...], torch.dtype]], device: torch.device | str,
-                 capacity: int) -> None:
-        self.data = {k: torch.zeros((capacity, n, *shape), dtype=dt, device=device)
-                     for k, (shape, dt) in shapes.items()}
-
-    def ensure(self, t: int) -> None:
-        cap = next(iter(self.data.values())).shape[0]
-        if t >= cap:
-            self.data = {k: torch.cat([v, torch.zeros_like(v)]) for k, v in self.data.items()}
-
-
 @torch.no_grad()
 def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: bool = False,
             device: torch.device | str = "cpu") -> EpisodeBatch:
-    """Run ``n`` episodes of ``policy`` in ``env`` side by side until all have ended."""
+    """Run ``n`` episodes of ``policy`` in ``env`` side by side until all have ended.
+
+    Each step only appends the alive episodes' rows to per-key lists; the padded (T, N)
+    tensors are scattered once at the end, so a step costs no buffer writes and short
+    episodes cost no long buffers.
+    """
     obs = env.reset(n, seed).to(device)
     T = env.max_steps
-    d, m = obs.shape[1], env.act_dim
-    f32, b8 = torch.float32, torch.bool
-    buf = _Buffers(n, {"obs": ((d,), f32), "next_obs": ((d,), f32), "raw": ((m,), f32), "act": ((m,), f32),
-                       "rew": ((), f32), "terminated": ((), b8), "truncated": ((), b8), "ood": ((), b8),
-                       "mask": ((), b8)}, device, min(T, 64))
+    rows: dict[str, list[Tensor]] = {k: [] for k in
+                                     ("obs", "next_obs", "raw", "act", "rew", "terminated", "truncated", "ood")}
+    alive_ids: list[Tensor] = []
     alive = torch.ones(n, dtype=torch.bool, device=device)
-    steps = 0
     for t in range(T):
-        buf.ensure(t)
-        b = buf.data
         idx = alive.nonzero().squeeze(1)
         s = obs[idx]
         raw = policy.sample(s, deterministic=deterministic)
         act = policy.to_env(raw)
         res = env.step(idx, act)
         nxt = res.obs.to(device)
-        b["obs"][t, idx], b["next_obs"][t, idx] = s, nxt
-        b["raw"][t, idx], b["act"][t, idx] = raw, act
-        b["rew"][t, idx] = res.reward.to(device)
         term, trunc = res.terminated.to(device), res.truncated.to(device)
         if t == T - 1:
             trunc = trunc | ~term
-        b["terminated"][t, idx], b["truncated"][t, idx] = term, trunc
-        b["mask"][t, idx] = True
-        if res.ood is not None:
-            b["ood"][t, idx] = res.ood.to(device)
+        ood = res.ood.to(device) if res.ood is not None else torch.zeros_like(term)
+        for k, v in (("obs", s), ("next_obs", nxt), ("raw", raw), ("act", act), ("rew", res.reward.to(device)),
+                     ("terminated", term), ("truncated", trunc), ("ood", ood)):
+            rows[k].append(v)
+        alive_ids.append(idx)
         obs[idx] = nxt
         alive[idx[term | trunc]] = False
-        steps = t + 1
         if not alive.any():
             break
-    b = {k: v[:steps] for k, v in buf.data.items()}
-    return EpisodeBatch(obs=b["obs"], raw_actions=b["raw"], actions=b["act"], rewards=b["rew"],
-                        next_obs=b["next_obs"], terminated=b["terminated"], truncated=b["truncated"], ood=b["ood"],
-                        mask=b["mask"])
+    steps = len(alive_ids)
+    ep = torch.cat(alive_ids)
+    step = torch.repeat_interleave(torch.arange(steps, device=device),
+                                   torch.tensor([len(i) for i in alive_ids], device=device))
+
+    def padded(key: str) -> Tensor:
+        flat = torch.cat(rows[key])
+        out = torch.zeros((steps, n, *flat.shape[1:]), dtype=flat.dtype, device=device)
+        out[step, ep] = flat
+        return out
+
+    mask = torch.zeros((steps, n), dtype=torch.bool, device=device)
+    mask[step, ep] = True
+    return EpisodeBatch(obs=padded("obs"), raw_actions=padded("raw"), actions=padded("act"), rewards=padded("rew"),
+                        next_obs=padded("next_obs"), terminated=padded("terminated"),
+                        truncated=padded("truncated"), ood=padded("ood"), mask=mask)

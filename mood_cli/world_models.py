@@ -90,9 +90,14 @@ class Mapper(nn.Module):
                        "activation": activation}
         self.register_buffer("outputs", torch.as_tensor(list(outputs), dtype=torch.long))
         self.net = mlp(features, len(outputs), hidden, activation)
+        # The usual case, pass-through of (u_s, u_a): the outputs are the trailing coordinates.
+        first = features - len(outputs)
+        self.tail = first if list(outputs) == list(range(first, features)) else None
 
     def forward(self, u_tilde: Tensor) -> Tensor:
         """The full predicted base vector: ``u~`` with the output coordinates replaced by G's."""
+        if self.tail is not None:
+            return torch.cat([u_tilde[:, :self.tail], self.net(u_tilde)], dim=1)
         u = u_tilde.clone()
         u[:, self.outputs] = self.net(u_tilde)
         return u
