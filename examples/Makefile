@@ -50,6 +50,7 @@ world_MOPO := mopo
 world_MLP := mlp
 
 .PHONY: all report
+.DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 .SECONDARY:
 

@@ -65,6 +65,7 @@ class TupleFlow(nn.Module):
         base = zuko.lazy.UnconditionalDistribution(
             zuko.distributions.DiagNormal, torch.zeros(features), torch.ones(features), buffer=True)
         self.flow = zuko.lazy.Flow(layers, base)
+        self._weights_cache: tuple[tuple, list] | None = None
 
     @property
     def passes(self) -> int:
@@ -82,8 +83,18 @@ class TupleFlow(nn.Module):
         """Every layer's MADE as ``(W * mask, b, activation)`` triples, for the fused passes below.
 
         The last linear's rows are reordered from zuko's interleaved ``(shift_i, scale_i)`` to
-        ``[shift | scale]``, so one matrix product gives both halves as contiguous blocks.
+        ``[shift | scale]``, so one matrix product gives both halves as contiguous blocks. Without
+        autograd the triples are cached until a parameter changes (an optimiser step, a load or a
+        device move changes its version or storage), which saves a third of a small-batch step.
         """
+        if torch.is_grad_enabled():
+            return self._masked_layers()
+        key = tuple((p.data_ptr(), p._version) for p in self.parameters())
+        if self._weights_cache is None or self._weights_cache[0] != key:
+            self._weights_cache = (key, self._masked_layers())
+        return self._weights_cache[1]
+
+    def _masked_layers(self) -> list[list[tuple[Tensor, Tensor, nn.Module | None]]]:
         layers = []
         for t in self.flow.transform.transforms:
             mods = list(t.hyper)
