@@ -30,7 +30,7 @@ def serve(env_id: str, conn: Connection) -> None:
                 conn.send(("ok", getattr(envs, cmd)(*args)))
             except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
                 conn.send(("error", f"{type(exc).__name__}: {exc}"))
-    except (EOFError, OSError):
+    except (EOFError, OSError, KeyboardInterrupt):  # the parent went away or Ctrl-C hit the process group
         return
     finally:
         envs.close()

@@ -165,13 +165,16 @@ def world_from_checkpoint(blob: dict[str, Any]) -> WorldModel:
     return WORLD_KINDS[blob["world_kind"]].from_checkpoint(blob)
 
 
+EXPLODED = 1e6  # a predicted |s'| or |r| above this is treated like a non-finite one
+
+
 class ModelEnv:
     """A learned world as a :class:`~mood_cli.rollouts.BatchEnv`.
 
     Episodes start from states drawn from the data set's episode starts. A step is
     truncated (not terminated) when its log-likelihood is below ``threshold`` or when
-    the model returns a non-finite value; a non-finite prediction is replaced by the
-    current state and zero reward so it cannot poison the policy gradient.
+    the model returns a non-finite or exploded value (above ``EXPLODED``); such a prediction
+    is replaced by the current state and zero reward so it cannot poison the policy gradient.
     """
 
     def __init__(self, world: WorldModel, start_states: Tensor, threshold: float = float("-inf"),
@@ -197,7 +200,9 @@ class ModelEnv:
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
         s = self.state[idx]
         nxt, r, done, logp = self.world.step(s, actions.to(self.device))
-        bad = ~(torch.isfinite(nxt).all(1) & torch.isfinite(r) & ~torch.isnan(logp))
+        # Non-finite or exploded (the inverse of a flow far outside its data can reach 1e16): no
+        # MuJoCo state or reward is near EXPLODED, and squaring such values overflows float32 losses.
+        bad = ~((nxt.abs() <= EXPLODED).all(1) & (r.abs() <= EXPLODED)) | torch.isnan(logp)
         nxt = torch.where(bad[:, None], s, nxt)
         r = torch.where(bad, torch.zeros_like(r), r)
         ood = bad | (logp < self.threshold)

@@ -39,9 +39,11 @@ def test_termination_rule_of_inverted_pendulum():
 class Wild(FlowWorld):
     """A world whose predictions blow up, to exercise the safety net."""
 
+    scale = math.inf
+
     def predict(self, s, a):
         nxt, r, logp = super().predict(s, a)
-        return nxt * math.inf, r, logp
+        return nxt * self.scale, r * self.scale, logp
 
 
 def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
@@ -66,9 +68,11 @@ def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
     assert not b.ood.any()
     # non-finite predictions end the episode with zero reward and a finite state
     wild = Wild(world.facts, world.flow, world.mapper)
-    b = rollout(ModelEnv(wild, starts, threshold=-math.inf), Still(), 4, seed=0)
-    assert b.lengths.tolist() == [1] * 4 and b.ood.all() and (b.rewards == 0).all()
-    assert torch.isfinite(b.next_obs).all()
+    for scale in (math.inf, 1e16):  # non-finite, or finite but exploded (a dense flow's inverse far from data)
+        wild.scale = scale
+        b = rollout(ModelEnv(wild, starts, threshold=-math.inf), Still(), 4, seed=0)
+        assert b.lengths.tolist() == [1] * 4 and b.ood.all() and (b.rewards == 0).all()
+        assert (b.next_obs.abs() < 1e6).all()
 
 
 def test_fast_inverse_matches_the_full_inverse(ip_world):
