@@ -74,15 +74,13 @@ def collect(
     episodes_per_update: Annotated[int, typer.Option(help="Episodes per policy update.")] = 16,
     exhaustive: Annotated[bool, typer.Option("--exhaustive", help="mood/Grid15x15-v0 only: every (free cell, "
                                                                   "move) pair once, no agent.")] = False,
-    workers: Annotated[int, typer.Option(help="Processes stepping the envs in parallel (the data are the "
-                                              "same for any number).")] = 1,
     quiet: Quiet = False,
 ) -> None:
     """Record every transition of a REINFORCE agent learning online in the real env (HDF5)."""
     from .stages.collect import CollectConfig, run_collect
     res = _run(lambda: run_collect(CollectConfig(env, episodes, str(output), seed, lr, batch_episodes=batch_episodes,
                                                  episodes_per_update=episodes_per_update, quiet=quiet,
-                                                 exhaustive=exhaustive, workers=workers)))
+                                                 exhaustive=exhaustive)))
     console.print(f"wrote {res.output}: {res.transitions} transitions, {res.episodes} episodes; mean return "
                   f"first 100 {res.mean_return_first:.1f}, last 100 {res.mean_return_last:.1f} "
                   f"({res.steps_per_second:.0f} steps/s)")

@@ -10,13 +10,8 @@ its [low, high] range (the gymnasium v5 rules of REFERENCE section 3).
 
 from __future__ import annotations
 
-import contextlib
 import math
-import socket
-import subprocess
-import sys
 from dataclasses import dataclass, field
-from multiprocessing.connection import Connection
 from typing import Any
 
 import gymnasium as gym
@@ -28,7 +23,7 @@ from . import grid
 from .errors import MoodError
 from .rollouts import StepResult
 
-__all__ = ["EnvSpec", "ENV_SPECS", "env_spec", "make_env", "Envs", "RealEnv", "terminated_by", "env_facts"]
+__all__ = ["EnvSpec", "ENV_SPECS", "env_spec", "make_env", "RealEnv", "terminated_by", "env_facts"]
 
 INF = math.inf
 
@@ -133,31 +128,6 @@ def env_facts(env_id: str) -> dict[str, Any]:
     }
 
 
-class Envs:
-    """The env instances one process steps, by global index, each created on first use
-    (:class:`RealEnv` holds one, or each of its worker processes, :mod:`mood_cli.env_worker`, does)."""
-
-    def __init__(self, env_id: str, num_envs: int = 0) -> None:
-        self.env_id = env_id
-        self.envs: dict[int, gym.Env] = {i: make_env(env_id).unwrapped for i in range(num_envs)}
-
-    def reset(self, ids: list[int], seeds: list[int]) -> tuple[np.ndarray]:
-        """Reset env ``i`` with its seed; the first observations, stacked."""
-        for i in ids:
-            if i not in self.envs:
-                self.envs[i] = make_env(self.env_id).unwrapped
-        return (np.stack([self.envs[i].reset(seed=int(s))[0] for i, s in zip(ids, seeds, strict=True)]),)
-
-    def step(self, ids: list[int], actions: np.ndarray) -> tuple[np.ndarray, ...]:
-        out = [self.envs[i].step(a) for i, a in zip(ids, actions, strict=True)]
-        obs, rew, term, trunc, _ = zip(*out, strict=True)
-        return np.stack(obs), np.asarray(rew), np.asarray(term), np.asarray(trunc)
-
-    def close(self) -> None:
-        for env in self.envs.values():
-            env.close()
-
-
 class RealEnv:
     """A batch of independent gymnasium envs behind the :class:`~mood_cli.rollouts.BatchEnv` protocol.
 
@@ -166,88 +136,34 @@ class RealEnv:
     instances are the unwrapped envs (gymnasium's checker and order wrappers cost a third of a
     step); the time limit, the one wrapper that changes results, is applied by
     :func:`~mood_cli.rollouts.rollout` at ``max_steps``.
-
-    With ``workers > 1``, env ``i`` lives in worker process ``i % workers`` and a batch step
-    steps the workers' envs in parallel. Every env sees the same seeds and actions as in one
-    process, so the results are identical for any number of workers.
     """
 
-    def __init__(self, env_id: str, num_envs: int = 1, workers: int = 1) -> None:
+    def __init__(self, env_id: str, num_envs: int = 1) -> None:
         self.env_id = env_id
+        self.envs = [make_env(env_id).unwrapped for _ in range(num_envs)]
         facts = env_facts(env_id)
         self.obs_dim, self.act_dim = facts["obs_dim"], facts["act_dim"]
         self.action_low = torch.tensor(facts["action_low"])
         self.action_high = torch.tensor(facts["action_high"])
         self.max_steps = facts["max_steps"]
-        self.workers = max(1, int(workers))
-        self.local = Envs(env_id, num_envs) if self.workers == 1 else None
-        self.conns: list[Connection] = []
-        self.procs: list[subprocess.Popen] = []
-        for _ in range(self.workers if self.local is None else 0):
-            # A fresh interpreter per worker (``python -m mood_cli.env_worker``), talking over a
-            # socket pair: no fork of a parent holding torch's threads, no re-import of __main__.
-            parent, child = socket.socketpair()
-            self.procs.append(subprocess.Popen([sys.executable, "-m", "mood_cli.env_worker", env_id,
-                                                str(child.fileno())], pass_fds=[child.fileno()]))
-            child.close()
-            self.conns.append(Connection(parent.detach()))
-        for w in range(len(self.conns)):
-            self._talk(w)
-
-    def _talk(self, w: int, message: tuple | None = None) -> object:
-        """Send ``message`` to worker ``w`` (if given) or read its answer; one clear error if it failed or died."""
-        try:
-            if message is not None:
-                self.conns[w].send(message)
-                return None
-            status, value = self.conns[w].recv()
-        except (EOFError, OSError) as exc:
-            raise MoodError(f"an env worker for {self.env_id} died ({type(exc).__name__}); "
-                            "rerun, or use --workers 1") from None
-        if status != "ok":
-            raise MoodError(f"env worker {w} for {self.env_id} failed: {value}")
-        return value
-
-    def _run(self, cmd: str, ids: list[int], arg: list[int] | np.ndarray) -> tuple[np.ndarray, ...]:
-        """``cmd(ids, arg)`` on the envs ``ids`` (``arg`` row k belongs to ``ids[k]``), rows in batch order."""
-        if self.local is not None:
-            return getattr(self.local, cmd)(ids, arg)
-        owner = np.asarray(ids) % self.workers
-        pos = {w: np.flatnonzero(owner == w) for w in range(self.workers) if (owner == w).any()}
-        for w, p in pos.items():
-            self._talk(w, (cmd, ([ids[k] for k in p], np.asarray(arg)[p])))
-        replies = {w: self._talk(w) for w in pos}
-        merged = []
-        for j, ref in enumerate(next(iter(replies.values()))):
-            full = np.empty((len(ids), *ref.shape[1:]), dtype=ref.dtype)
-            for w, p in pos.items():
-                full[p] = replies[w][j]
-            merged.append(full)
-        return tuple(merged)
 
     def reset(self, n: int, seed: int) -> Tensor:
-        (obs,) = self._run("reset", list(range(n)), [seed + i for i in range(n)])
-        return torch.as_tensor(obs, dtype=torch.float32)
+        while len(self.envs) < n:
+            self.envs.append(make_env(self.env_id).unwrapped)
+        obs = [self.envs[i].reset(seed=seed + i)[0] for i in range(n)]
+        return torch.as_tensor(np.stack(obs), dtype=torch.float32)
 
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
         acts = actions.detach().cpu().numpy().astype(np.float64)
-        obs, rew, term, trunc = self._run("step", idx.tolist(), acts)
+        out = [self.envs[i].step(a) for i, a in zip(idx.tolist(), acts, strict=True)]
+        obs, rew, term, trunc, _ = zip(*out, strict=True)
         return StepResult(
-            obs=torch.as_tensor(obs, dtype=torch.float32),
-            reward=torch.as_tensor(rew, dtype=torch.float32),
-            terminated=torch.as_tensor(term, dtype=torch.bool),
-            truncated=torch.as_tensor(trunc, dtype=torch.bool),
+            obs=torch.as_tensor(np.stack(obs), dtype=torch.float32),
+            reward=torch.as_tensor(np.asarray(rew), dtype=torch.float32),
+            terminated=torch.as_tensor(np.asarray(term), dtype=torch.bool),
+            truncated=torch.as_tensor(np.asarray(trunc), dtype=torch.bool),
         )
 
     def close(self) -> None:
-        if self.local is not None:
-            self.local.close()
-        for conn, proc in zip(self.conns, self.procs, strict=True):
-            with contextlib.suppress(OSError):
-                conn.send(("close", ()))
-            conn.close()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-        self.conns, self.procs = [], []
+        for env in self.envs:
+            env.close()

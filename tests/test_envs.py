@@ -203,29 +203,3 @@ def test_pipeline_on_each_env(tmp_path, env_id, graph):
     assert world["facts"]["termination"] == facts["termination"]  # the env's own rule travels with the model
     ev = json.loads((r / "eval.json").read_text())
     assert ev["env_id"] == env_id and ev["episodes"] == 2 and all(np.isfinite(ev["returns"]))
-
-
-def test_worker_processes_give_the_same_data_as_one_process(tmp_path):
-    """`mood collect --workers 2` steps the envs in two processes and writes the same transitions."""
-    data = {}
-    for workers in (1, 2):
-        out = tmp_path / f"w{workers}.h5"
-        run_collect(CollectConfig(env="Hopper-v5", episodes=24, output=str(out), seed=3, quiet=True,
-                                  batch_episodes=8, episodes_per_update=8, workers=workers))
-        data[workers] = load_dataset(out)
-    for key in ("observations", "actions", "rewards", "next_observations", "terminals", "timeouts",
-                "episode_index", "step_index"):
-        assert np.array_equal(getattr(data[1], key), getattr(data[2], key)), key
-
-
-def test_a_dead_env_worker_is_one_clear_error():
-    env = RealEnv("InvertedPendulum-v5", 2, workers=2)
-    try:
-        env.reset(2, seed=0)
-        env.procs[1].kill()
-        env.procs[1].wait()
-        with pytest.raises(MoodError, match="env worker"):
-            for _ in range(3):
-                env.step(torch.tensor([0, 1]), torch.zeros(2, 1))
-    finally:
-        env.close()

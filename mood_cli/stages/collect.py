@@ -40,7 +40,6 @@ class CollectConfig:
     episodes_per_update: int = 16
     quiet: bool = False
     exhaustive: bool = False
-    workers: int = 1
 
 
 @dataclass
@@ -61,9 +60,7 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
     if cfg.exhaustive:
         return _collect_exhaustive(cfg, out)
     torch.manual_seed(cfg.seed)
-    if cfg.workers < 1:
-        raise MoodError(f"--workers must be at least 1, got {cfg.workers}")
-    env = RealEnv(cfg.env, cfg.batch_episodes, workers=cfg.workers)
+    env = RealEnv(cfg.env, cfg.batch_episodes)
     agent = make_agent("reinforce", env, {"lr": cfg.lr, "gamma": cfg.gamma,
                                            "batch_episodes": cfg.batch_episodes,
                                            "episodes_per_update": cfg.episodes_per_update})
