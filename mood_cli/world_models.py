@@ -29,7 +29,8 @@ from .flows import TupleFlow
 from .policies import mlp
 from .rollouts import StepResult
 
-__all__ = ["WorldModel", "FlowWorld", "ModelEnv", "world_from_checkpoint", "WORLD_KINDS", "Mapper"]
+__all__ = ["WorldModel", "FlowWorld", "ModelEnv", "world_from_checkpoint", "WORLD_KINDS", "Mapper", "EXPLODED",
+           "usable"]
 
 
 class WorldModel(nn.Module):
@@ -168,6 +169,15 @@ def world_from_checkpoint(blob: dict[str, Any]) -> WorldModel:
 EXPLODED = 1e6  # a predicted |s'| or |r| above this is treated like a non-finite one
 
 
+def usable(nxt: Tensor, r: Tensor) -> Tensor:
+    """(B,) bool: the prediction is finite and not exploded.
+
+    The inverse of a flow far outside its data can reach 1e16; no MuJoCo state or reward is near
+    ``EXPLODED``, and squaring such values overflows float32 losses.
+    """
+    return (nxt.abs() <= EXPLODED).all(1) & (r.abs() <= EXPLODED)
+
+
 class ModelEnv:
     """A learned world as a :class:`~mood_cli.rollouts.BatchEnv`.
 
@@ -200,9 +210,7 @@ class ModelEnv:
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
         s = self.state[idx]
         nxt, r, done, logp = self.world.step(s, actions.to(self.device))
-        # Non-finite or exploded (the inverse of a flow far outside its data can reach 1e16): no
-        # MuJoCo state or reward is near EXPLODED, and squaring such values overflows float32 losses.
-        bad = ~((nxt.abs() <= EXPLODED).all(1) & (r.abs() <= EXPLODED)) | torch.isnan(logp)
+        bad = ~usable(nxt, r) | torch.isnan(logp)
         nxt = torch.where(bad[:, None], s, nxt)
         r = torch.where(bad, torch.zeros_like(r), r)
         ood = bad | (logp < self.threshold)

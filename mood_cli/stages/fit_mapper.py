@@ -29,7 +29,7 @@ from ..mlp_world import MLPWorld, mlp_targets
 from ..mopo import ARCHITECTURES, MopoWorld, fit_ensemble
 from ..resume import clear_resume, load_resume, save_resume
 from ..runs import RunDir, progress, run_dir_for
-from ..world_models import FlowWorld, Mapper, WorldModel, perturbed
+from ..world_models import FlowWorld, Mapper, WorldModel, perturbed, usable
 
 __all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors"]
 
@@ -69,7 +69,11 @@ class FitMapperResult:
 
 @torch.no_grad()
 def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: torch.device) -> dict[str, float]:
-    """Mean absolute one-step error of s' and r, and the copy-the-state baseline (s' = s, r = mean r)."""
+    """Mean absolute one-step error of s' and r, and the copy-the-state baseline (s' = s, r = mean r).
+
+    A non-finite or exploded prediction counts as ModelEnv treats it (s' = s, r = 0);
+    ``finite_fraction`` is the share of usable predictions.
+    """
     n = min(rows, len(data))
     idx = torch.linspace(0, len(data) - 1, n).long()
     s = torch.as_tensor(data.observations, device=device)[idx]
@@ -79,7 +83,7 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
     preds = [world.predict_mean(s[i:i + 8192], a[i:i + 8192]) for i in range(0, n, 8192)]
     p_s2 = torch.cat([p[0] for p in preds])
     p_r = torch.cat([p[1] for p in preds])
-    finite = torch.isfinite(p_s2).all(1) & torch.isfinite(p_r)
+    finite = usable(p_s2, p_r)  # finite and not exploded: the rows a ModelEnv keeps
     fin = finite.float().mean().item()
     p_s2, p_r = torch.where(finite[:, None], p_s2, s), torch.where(finite, p_r, torch.zeros_like(p_r))
     return {"s_next_mae": (p_s2 - s2).abs().mean().item(), "reward_mae": (p_r - r).abs().mean().item(),
@@ -90,7 +94,9 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
 def format_errors(errors: dict[str, dict[str, float]]) -> list[str]:
     """One line per split: the model's one-step MAE next to the copy-the-state baseline."""
     return [f"{split:5s} one-step MAE  s': {e['s_next_mae']:.5f} (copy-state {e['copy_s_next_mae']:.5f})"
-            f"   r: {e['reward_mae']:.5f} (mean-reward {e['copy_reward_mae']:.5f})" for split, e in errors.items()]
+            f"   r: {e['reward_mae']:.5f} (mean-reward {e['copy_reward_mae']:.5f})"
+            + (f"   usable predictions {e['finite_fraction']:.1%}" if e["finite_fraction"] < 1 else "")
+            for split, e in errors.items()]
 
 
 def world_facts(data: TransitionData, env_id: str | None) -> dict[str, Any]:
