@@ -12,7 +12,8 @@
 # Presets (docs/results.md states what each costs):
 #   paper: collect 3000 episodes; flow 2000 epochs; mapper / MLP 1000 epochs; MOPO <= 1000 (early stop);
 #          REINFORCE 5000 and PPO 3000 training episodes; OptiDICE 3000 episodes of 10 gradient steps.
-#   fast:  the same data; flow 100, mapper / MLP 50, MOPO <= 50 epochs; REINFORCE 1000, PPO 600 episodes.
+#   fast:  the same data; flow 100, mapper / MLP 50, MOPO <= 50 epochs; REINFORCE 1000, PPO 1500 episodes
+#          (at 600, Online PPO had not learned InvertedPendulum: 39); OptiDICE 600 episodes.
 
 PRESET ?= paper
 ROOT ?= runs/$(PRESET)
@@ -27,11 +28,13 @@ FLOW_EPOCHS ?= 2000
 MAPPER_EPOCHS ?= 1000
 REINFORCE_EPISODES ?= 5000
 PPO_EPISODES ?= 3000
+OPTIDICE_EPISODES ?= 3000
 else ifeq ($(PRESET),fast)
 FLOW_EPOCHS ?= 100
 MAPPER_EPOCHS ?= 50
 REINFORCE_EPISODES ?= 1000
-PPO_EPISODES ?= 600
+PPO_EPISODES ?= 1500
+OPTIDICE_EPISODES ?= 600
 else
 $(error PRESET must be paper or fast)
 endif
@@ -92,7 +95,7 @@ endef
 
 define OPTIDICE_RUN
 $(ROOT)/$(1)/optidice-$(2)/seed$(3).pt: $(ROOT)/$(1)/$(2).h5
-	$(MOOD) train-policy --algo optidice --data $$< --episodes $(PPO_EPISODES) --seed $(3) --setting optidice-$(2) --resume -q -o $$@
+	$(MOOD) train-policy --algo optidice --data $$< --episodes $(OPTIDICE_EPISODES) --seed $(3) --setting optidice-$(2) --resume -q -o $$@
 ALL_RUNS += $(ROOT)/$(1)/optidice-$(2)/seed$(3).pt
 endef
 
