@@ -182,9 +182,13 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     if not root_path.is_dir():
         raise MoodError(f"experiment folder {root} does not exist: run examples/Makefile first")
     cells: dict[tuple[str, str, str], list[dict]] = {}
+    unfinished: list[str] = []
     for cfg_path in sorted(root_path.rglob("config.yaml")):
         cfg = yaml.safe_load(cfg_path.read_text()) or {}
         if "method" not in cfg or not (cfg_path.parent / "metrics.csv").is_file():
+            continue
+        if not (cfg_path.parent / "result.json").is_file():  # still running, or killed: its last point is not final
+            unfinished.append(str(cfg_path.parent.relative_to(root_path)))
             continue
         run = read_run(cfg_path.parent)
         env = str(run["env"]).split("-v")[0]
@@ -221,6 +225,8 @@ def run_grid_report(root: str, output: str) -> ReportResult:
             top = tops.get((env, setting.split("-")[1]))
             line.append(("-" if top is None else f"{top:.0f}") + (f" [paper {paper[-1]}]" if paper else ""))
             md.write("| " + " | ".join(line) + " |\n")
+    if unfinished:
+        md.write(f"\nNot counted, unfinished ({len(unfinished)}): " + ", ".join(unfinished) + "\n")
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "figure.png"

@@ -149,6 +149,11 @@ def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
     assert cells == {("ppo-low", "MOOD-CRL"), ("ppo-low", "Online"), ("ppo-medium", "Online"),
                      ("reinforce-low", "OptiDICE"), ("ppo-low", "OptiDICE")}
     assert "[paper 760]" in res.table_markdown and res.plot_path.read_bytes()[:4] == b"\x89PNG"
+    # a run without result.json (still running, or killed) is listed, not counted: its last point is not final
+    (root / "c" / "optidice" / "result.json").unlink()
+    res = run_grid_report(str(root), str(tmp_path / "report"))
+    assert ("reinforce-low", "OptiDICE") not in {(r["setting"], r["method"]) for r in res.rows}
+    assert "unfinished (1): c/optidice" in res.table_markdown
 
 
 def test_optidice_learns_from_data_alone(ip_data, tmp_path):
