@@ -145,7 +145,7 @@ def _plot(groups: dict[str, list[dict]], top: float | None, env_id: str, path: P
 
 SETTINGS = ("reinforce-low", "ppo-low", "ppo-medium")
 METHODS = ("Online", "MOOD-CRL", "MOOD-RL", "MOPO", "MLP", "OptiDICE")
-COLORS = {"Online": "tab:blue", "MOOD-CRL": "tab:red", "MOOD-RL": "tab:orange", "MOPO": "black",
+COLORS = {"Online": "tab:blue", "MOOD-CRL": "tab:red", "MOOD-RL": "tab:orange", "MOPO": "tab:brown",
           "MLP": "tab:green", "OptiDICE": "tab:purple"}
 # The paper's final returns, read off its figure by eye (REFERENCE section 1), for side-by-side tables.
 PAPER = {
@@ -259,7 +259,7 @@ def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path) -> None:
                     _band(ax, rs, method, COLORS[method])
             top = tops.get((env, setting.split("-")[1]))
             if top is not None:
-                ax.axhline(top, color="k", lw=2, label="top 10% of data")
+                ax.axhline(top, color="k", lw=2, ls="--", label="top 10% of data")
             ax.set_title(f"{env}: {setting.replace('-', ' (')} data)", fontsize=9)
             ax.grid(alpha=0.3)
             if i == len(envs) - 1:
