@@ -34,6 +34,7 @@ from .policies import ACTIVATIONS
 __all__ = ["TupleFlow", "standardization"]
 
 _LOG_SLOPE = abs(math.log(1e-3))  # zuko MonotonicAffineTransform's default minimum slope
+Made = list[tuple[Tensor, Tensor, nn.Module | None]]  # one layer's MADE: (W * mask, b, activation) per linear
 
 
 class TupleFlow(nn.Module):
@@ -79,7 +80,7 @@ class TupleFlow(nn.Module):
         """``u = F(x)``: data to base space (one pass)."""
         return self.encode_trace(x)[0]
 
-    def layer_weights(self) -> list[list[tuple[Tensor, Tensor, nn.Module | None]]]:
+    def layer_weights(self) -> list[Made]:
         """Every layer's MADE as ``(W * mask, b, activation)`` triples, for the fused passes below.
 
         The last linear's rows are reordered from zuko's interleaved ``(shift_i, scale_i)`` to
@@ -94,7 +95,7 @@ class TupleFlow(nn.Module):
             self._weights_cache = (key, self._masked_layers())
         return self._weights_cache[1]
 
-    def _masked_layers(self) -> list[list[tuple[Tensor, Tensor, nn.Module | None]]]:
+    def _masked_layers(self) -> list[Made]:
         layers = []
         for t in self.flow.transform.transforms:
             mods = list(t.hyper)
@@ -111,7 +112,7 @@ class TupleFlow(nn.Module):
         return layers
 
     @staticmethod
-    def affine(made: list[tuple[Tensor, Tensor, nn.Module | None]], z: Tensor) -> tuple[Tensor, Tensor]:
+    def affine(made: Made, z: Tensor) -> tuple[Tensor, Tensor]:
         r"""One layer's affine parameters at ``z``: shift ``b`` and log-scale ``l``.
 
         zuko's :class:`MonotonicAffineTransform` bounds the raw scale ``a`` as
@@ -143,12 +144,13 @@ class TupleFlow(nn.Module):
             y, _ = self._solve(made, y, self.affine(made, torch.zeros_like(y)), t.passes)
         return y * self.std + self.mean
 
-    def _solve(self, made: list, y: Tensor, params: tuple[Tensor, Tensor], passes: int) -> tuple[Tensor, Tensor]:
+    @staticmethod
+    def _solve(made: Made, y: Tensor, params: tuple[Tensor, Tensor], passes: int) -> tuple[Tensor, Tensor]:
         """Invert one layer from a first guess of its parameters: ``passes`` fixed-point sweeps."""
         shift, log_scale = params
         x = (y - shift) / log_scale.exp()
         for _ in range(passes - 1):
-            shift, log_scale = self.affine(made, x)
+            shift, log_scale = TupleFlow.affine(made, x)
             x = (y - shift) / log_scale.exp()
         return x, log_scale
 
