@@ -83,9 +83,9 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
     preds = [world.predict_mean(s[i:i + 8192], a[i:i + 8192]) for i in range(0, n, 8192)]
     p_s2 = torch.cat([p[0] for p in preds])
     p_r = torch.cat([p[1] for p in preds])
-    finite = usable(p_s2, p_r)  # finite and not exploded: the rows a ModelEnv keeps
-    fin = finite.float().mean().item()
-    p_s2, p_r = torch.where(finite[:, None], p_s2, s), torch.where(finite, p_r, torch.zeros_like(p_r))
+    ok = usable(p_s2, p_r)  # finite and not exploded: the rows a ModelEnv keeps
+    fin = ok.float().mean().item()
+    p_s2, p_r = torch.where(ok[:, None], p_s2, s), torch.where(ok, p_r, torch.zeros_like(p_r))
     return {"s_next_mae": (p_s2 - s2).abs().mean().item(), "reward_mae": (p_r - r).abs().mean().item(),
             "copy_s_next_mae": (s - s2).abs().mean().item(),
             "copy_reward_mae": (r - r.mean()).abs().mean().item(), "finite_fraction": fin, "rows": n}
