@@ -194,6 +194,9 @@ def run_grid_report(root: str, output: str) -> ReportResult:
         env = str(run["env"]).split("-v")[0]
         for setting in _columns(cfg):
             cells.setdefault((env, setting, run["method"]), []).append(run)
+    if not cells and unfinished:
+        raise MoodError(f"none of the {len(unfinished)} train-policy runs under {root} has finished (no result.json): "
+                        "let them finish, or rerun examples/Makefile, which resumes them")
     if not cells:
         raise MoodError(f"no train-policy runs tagged with --setting under {root}: run examples/Makefile")
     envs = sorted({k[0] for k in cells}, key=lambda e: [*PAPER_ENVS, e].index(e))
