@@ -157,11 +157,12 @@ class RealEnv:
         acts = actions.detach().cpu().numpy().astype(np.float64)
         out = [self.envs[i].step(a) for i, a in zip(idx.tolist(), acts, strict=True)]
         obs, rew, term, trunc, _ = zip(*out, strict=True)
+        # numpy casts then from_numpy: the same float32 values as torch.as_tensor(dtype=...), a third the cost
         return StepResult(
-            obs=torch.as_tensor(np.stack(obs), dtype=torch.float32),
-            reward=torch.as_tensor(np.asarray(rew), dtype=torch.float32),
-            terminated=torch.as_tensor(np.asarray(term), dtype=torch.bool),
-            truncated=torch.as_tensor(np.asarray(trunc), dtype=torch.bool),
+            obs=torch.from_numpy(np.stack(obs).astype(np.float32)),
+            reward=torch.from_numpy(np.asarray(rew, dtype=np.float32)),
+            terminated=torch.from_numpy(np.asarray(term, dtype=np.bool_)),
+            truncated=torch.from_numpy(np.asarray(trunc, dtype=np.bool_)),
         )
 
     def close(self) -> None:

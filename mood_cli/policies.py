@@ -80,8 +80,20 @@ class GaussianPolicy(nn.Module):
         self.register_buffer("low", torch.tensor(self.config["action_low"]))
         self.register_buffer("high", torch.tensor(self.config["action_high"]))
 
+    def mean_action(self, obs: Tensor) -> Tensor:
+        """``mu_theta(norm(s))``, calling each layer's ``forward`` directly.
+
+        A rollout calls this once per step on a small batch, where ``nn.Module.__call__`` and
+        building a Distribution cost more than the arithmetic; the numbers are those of
+        ``self.mu(self.norm(obs))`` (the same ops in the same order).
+        """
+        x = self.norm.forward(obs)
+        for layer in self.mu:
+            x = layer.forward(x)
+        return x
+
     def dist(self, obs: Tensor) -> torch.distributions.Normal:
-        mu = self.mu(self.norm(obs))
+        mu = self.mean_action(obs)
         # No argument validation: it costs ~10 small ops per call; a NaN policy is caught by the loss check.
         return torch.distributions.Normal(mu, self.log_std.exp().expand_as(mu), validate_args=False)
 
@@ -89,8 +101,9 @@ class GaussianPolicy(nn.Module):
         return self.dist(obs).log_prob(raw).sum(-1)
 
     def sample(self, obs: Tensor, deterministic: bool = False) -> Tensor:
-        d = self.dist(obs)
-        return d.mean if deterministic else d.sample()
+        """A draw of ``N(mu, sigma)``: ``torch.normal`` on the same tensors ``Normal.sample`` uses."""
+        mu = self.mean_action(obs)
+        return mu if deterministic else torch.normal(mu, self.log_std.exp().expand_as(mu))
 
     def to_env(self, raw: Tensor) -> Tensor:
         return self.low + (raw.clamp(-1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)

@@ -87,15 +87,13 @@ def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: boo
     tensors are scattered once at the end, so a step costs no buffer writes and short
     episodes cost no long buffers.
     """
-    obs = env.reset(n, seed).to(device)
+    s = env.reset(n, seed).to(device)
     T = env.max_steps
     rows: dict[str, list[Tensor]] = {k: [] for k in
                                      ("obs", "next_obs", "raw", "act", "rew", "terminated", "truncated", "ood")}
     alive_ids: list[Tensor] = []
-    alive = torch.ones(n, dtype=torch.bool, device=device)
+    idx = torch.arange(n, device=device)  # the alive episodes, ascending; s holds their states in that order
     for t in range(T):
-        idx = alive.nonzero().squeeze(1)
-        s = obs[idx]
         raw = policy.sample(s, deterministic=deterministic)
         act = policy.to_env(raw)
         res = env.step(idx, act)
@@ -108,10 +106,14 @@ def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: boo
                      ("terminated", term), ("truncated", trunc), ("ood", ood)):
             rows[k].append(v)
         alive_ids.append(idx)
-        obs[idx] = nxt
-        alive[idx[term | trunc]] = False
-        if not alive.any():
-            break
+        ended = term | trunc
+        if ended.any():  # only then do the alive set and its states shrink
+            keep = ~ended
+            idx, s = idx[keep], nxt[keep]
+            if len(idx) == 0:
+                break
+        else:
+            s = nxt
     steps = len(alive_ids)
     ep = torch.cat(alive_ids)
     step = torch.repeat_interleave(torch.arange(steps, device=device),

@@ -1,0 +1,57 @@
+"""The shared rollout loop and the policy's per-step path: what every algorithm's data rests on."""
+
+import numpy as np
+import torch
+
+from mood_cli.environments import RealEnv
+from mood_cli.policies import GaussianPolicy
+from mood_cli.rollouts import rollout
+
+
+def _policy(env: RealEnv, seed: int = 0) -> GaussianPolicy:
+    torch.manual_seed(seed)
+    policy = GaussianPolicy(env.obs_dim, env.act_dim, env.action_low.tolist(), env.action_high.tolist())
+    policy.norm.update(torch.randn(100, env.obs_dim) * 3 + 1)  # a non-trivial normaliser
+    return policy
+
+
+def test_policy_step_path_matches_the_module_and_distribution():
+    env = RealEnv("Hopper-v5", 1)
+    policy = _policy(env)
+    obs = torch.randn(9, env.obs_dim)
+    with torch.no_grad():
+        mu = policy.mu(policy.norm(obs))
+        assert torch.equal(policy.mean_action(obs), mu)
+        assert torch.equal(policy.sample(obs, deterministic=True), mu)
+        torch.manual_seed(5)
+        fast = policy.sample(obs)
+        torch.manual_seed(5)
+        ref = torch.distributions.Normal(mu, policy.log_std.exp().expand_as(mu)).sample()
+    assert torch.equal(fast, ref)
+    env.close()
+
+
+def test_rollout_records_each_episode_until_it_ends_and_matches_stepping_one_env():
+    n = 5
+    env = RealEnv("Hopper-v5", n)
+    policy = _policy(env)
+    torch.manual_seed(1)
+    batch = rollout(env, policy, n, seed=100)
+    lengths = batch.lengths
+    assert lengths.min() >= 1 and int(batch.mask.sum()) == int(lengths.sum())
+    for i in range(n):
+        L = int(lengths[i])
+        assert batch.mask[:L, i].all() and not batch.mask[L:, i].any()
+        ended = batch.terminated[:L, i] | batch.truncated[:L, i]
+        assert bool(ended[-1]) and not ended[:-1].any()  # the last recorded step, and only it, ends the episode
+        assert torch.equal(batch.obs[1:L, i], batch.next_obs[: L - 1, i])  # s_{t+1} is the previous s'
+    # Replaying episode 2's recorded actions in a fresh env gives the recorded states and rewards.
+    one = RealEnv("Hopper-v5", 1)
+    obs0 = one.reset(1, seed=100 + 2)
+    assert torch.equal(obs0[0], batch.obs[0, 2])
+    for t in range(int(lengths[2])):
+        res = one.step(torch.tensor([0]), batch.actions[t, 2][None])
+        np.testing.assert_array_equal(res.obs[0].numpy(), batch.next_obs[t, 2].numpy())
+        assert float(res.reward[0]) == float(batch.rewards[t, 2])
+    env.close()
+    one.close()
