@@ -20,7 +20,7 @@ import yaml
 from .artifacts import atomic_write
 from .errors import MoodError
 
-__all__ = ["ReportConfig", "ReportResult", "run_report", "run_grid_report", "read_run", "mean_se", "PAPER"]
+__all__ = ["ReportConfig", "ReportResult", "run_report", "run_grid_report", "read_run", "finished", "mean_se", "PAPER"]
 
 
 @dataclass
@@ -45,6 +45,11 @@ def mean_se(xs: list[float]) -> tuple[float, float]:
     if len(xs) < 2:
         return m, 0.0
     return m, math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
+
+
+def finished(folder: str | Path) -> bool:
+    """A run folder whose stage completed (``result.json``): its last metrics row is its final return."""
+    return (Path(folder) / "result.json").is_file()
 
 
 def read_run(folder: str | Path) -> dict:
@@ -93,6 +98,10 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     md.write(f"| {env_id} | final real return | +- s.e. | seeds | training episodes |\n|---|---|---|---|---|\n")
     for r in rows:
         md.write(f"| {r['method']} | {r['return']:.1f} | {r['se']:.1f} | {r['seeds']} | {r['episodes']} |\n")
+    unfinished = [r["folder"] for r in runs if not finished(r["folder"])]
+    if unfinished:
+        md.write(f"\nUnfinished, their latest point is shown, not a final return ({len(unfinished)}): "
+                 + ", ".join(unfinished) + "\n")
     out = Path(cfg.output)
     out.mkdir(parents=True, exist_ok=True)
     table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "learning_curve.png"
@@ -187,7 +196,7 @@ def run_grid_report(root: str, output: str) -> ReportResult:
         cfg = yaml.safe_load(cfg_path.read_text()) or {}
         if "method" not in cfg or not (cfg_path.parent / "metrics.csv").is_file():
             continue
-        if not (cfg_path.parent / "result.json").is_file():  # still running, or killed: its last point is not final
+        if not finished(cfg_path.parent):  # still running, or killed: its last point is not final
             unfinished.append(str(cfg_path.parent.relative_to(root_path)))
             continue
         run = read_run(cfg_path.parent)

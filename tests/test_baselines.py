@@ -154,6 +154,13 @@ def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
     res = run_grid_report(str(root), str(tmp_path / "report"))
     assert ("reinforce-low", "OptiDICE") not in {(r["setting"], r["method"]) for r in res.rows}
     assert "unfinished (1): c/optidice" in res.table_markdown
+    # the plain report, given runs by name, still shows it but says its point is not final
+    from mood_cli.reporting import ReportConfig, run_report
+
+    folders = [str(root / "a" / "crl"), str(root / "c" / "optidice")]
+    plain = run_report(ReportConfig(runs=folders, output=str(tmp_path / "plain")))
+    assert f"not a final return (1): {root / 'c' / 'optidice'}" in plain.table_markdown
+    assert "Unfinished" not in run_report(ReportConfig(runs=folders[:1], output=str(tmp_path / "p1"))).table_markdown
 
 
 def test_optidice_learns_from_data_alone(ip_data, tmp_path):
