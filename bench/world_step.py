@@ -3,7 +3,8 @@
     python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024]
 
 Prints one table per env: steps/s of each model kind at each batch size and the ratio to the
-real env stepped with random actions (one env, gymnasium's own wrappers, in the same run).
+real env stepped with random actions (one env, gymnasium's own wrappers, in the same run: the
+mean of a reading just before and one just after the models, since this VM's speed drifts).
 Target (issue 6): MOOD-CRL at batch 1024 at least 10x the real Walker2d-v5.
 """
 
@@ -43,22 +44,24 @@ def main() -> None:
     print(f"machine: {machine()}")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="mood-bench-"))
     for env_id in args.envs:
-        real = real_steps_per_second(env_id)
+        before = real_steps_per_second(env_id)
         worlds = build_worlds(env_id, work / env_id)
-        print(f"\n{env_id}: real env {real:,.0f} steps/s (random actions, 1 env)")
-        print(f"{'model':10s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
+        rates: dict[str, list[float]] = {}
         for kind, (world, starts) in worlds.items():
-            cells = []
             for b in args.batches:
                 s = starts[torch.randint(len(starts), (b,), generator=torch.Generator().manual_seed(0))]
                 a = torch.rand(b, world.act_dim) * 2 - 1
                 world.generator = torch.Generator().manual_seed(0)
                 with torch.inference_mode():
                     t = best_of(lambda w=world, s=s, a=a: w.step(s, a), repeat=5, number=3)
-                rate = b / t
-                cells.append(f"{rate:>12,.0f} ({rate / real:5.1f}x)")
-            print(f"{kind:10s} " + " ".join(f"{c:>22s}" for c in cells))
-
+                rates.setdefault(kind, []).append(b / t)
+        after = real_steps_per_second(env_id)
+        real = (before + after) / 2  # this VM's speed drifts; the models ran between the two readings
+        print(f"\n{env_id}: real env {real:,.0f} steps/s (random actions, 1 env; {before:,.0f} before the "
+              f"models, {after:,.0f} after)")
+        print(f"{'model':10s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
+        for kind, row in rates.items():
+            print(f"{kind:10s} " + " ".join(f"{f'{r:,.0f} ({r / real:5.1f}x)':>22s}" for r in row))
 
 if __name__ == "__main__":
     main()
