@@ -12,8 +12,10 @@
 # Presets (docs/results.md states what each costs):
 #   paper: collect 3000 episodes; flow 2000 epochs; mapper / MLP 1000 epochs; MOPO <= 1000 (early stop);
 #          REINFORCE 5000 and PPO 3000 training episodes; OptiDICE 3000 episodes of 10 gradient steps.
-#   fast:  the same data; flow 100, mapper / MLP 50, MOPO <= 50 epochs; REINFORCE 1000, PPO 1500 episodes
-#          (at 600, Online PPO had not learned InvertedPendulum: 39); OptiDICE 600 episodes.
+#   fast:  the same data, each split subsampled to at most 100,000 transitions (only HalfCheetah's and
+#          Walker2d's can be larger: HalfCheetah's low set is 2,000,000); flow 100, mapper / MLP 50,
+#          MOPO <= 50 epochs; REINFORCE 1000, PPO 1500 episodes (at 600, Online PPO had not learned
+#          InvertedPendulum: 39); OptiDICE 600 episodes.
 
 PRESET ?= paper
 ROOT ?= runs/$(PRESET)
@@ -29,12 +31,14 @@ MAPPER_EPOCHS ?= 1000
 REINFORCE_EPISODES ?= 5000
 PPO_EPISODES ?= 3000
 OPTIDICE_EPISODES ?= 3000
+MAX_ROWS ?=
 else ifeq ($(PRESET),fast)
 FLOW_EPOCHS ?= 100
 MAPPER_EPOCHS ?= 50
 REINFORCE_EPISODES ?= 1000
 PPO_EPISODES ?= 1500
 OPTIDICE_EPISODES ?= 600
+MAX_ROWS ?= 100000
 else
 $(error PRESET must be paper or fast)
 endif
@@ -62,9 +66,9 @@ define ENV_RULES
 $(ROOT)/$(1)/data.h5:
 	$(MOOD) collect --env $(1)-v5 --episodes 3000 --seed 0 -q -o $$@
 $(ROOT)/$(1)/low.h5: $(ROOT)/$(1)/data.h5
-	$(MOOD) split $$< --quality low -o $$@
+	$(MOOD) split $$< --quality low $(if $(MAX_ROWS),--max-rows $(MAX_ROWS)) --seed 0 -o $$@
 $(ROOT)/$(1)/medium.h5: $(ROOT)/$(1)/data.h5
-	$(MOOD) split $$< --quality medium --seed 0 -o $$@
+	$(MOOD) split $$< --quality medium $(if $(MAX_ROWS),--max-rows $(MAX_ROWS)) --seed 0 -o $$@
 $(ROOT)/$(1)/models/flow-crl-%.pt: $(ROOT)/$(1)/%.h5
 	$(MOOD) fit-flow $$< --graph $(graph_$(1)) --epochs $(FLOW_EPOCHS) --resume -q -o $$@
 $(ROOT)/$(1)/models/flow-rl-%.pt: $(ROOT)/$(1)/%.h5

@@ -2,7 +2,7 @@ import h5py
 import numpy as np
 import pytest
 
-from mood_cli.datasets import load_dataset, save_dataset
+from mood_cli.datasets import TransitionData, load_dataset, save_dataset
 from mood_cli.errors import MoodError
 from mood_cli.stages.split import SplitConfig, run_split
 
@@ -89,6 +89,27 @@ def test_split_by_episodes_is_deterministic_and_records_parent(ip_data, tmp_path
     assert np.array_equal(da.observations, db.observations)
     assert da.episode_index.min() >= 10 and da.episode_index.max() < 50
     assert "sha256" in da.attrs["provenance"] and "[10, 50]" in da.attrs["provenance"].replace("\n", "")
+
+
+def test_quality_splits_are_the_papers_episode_ranges_sized_like_the_low_set(tmp_path):
+    lengths = np.where(np.arange(3000) < 2000, 2, 5)  # the medium episodes are longer, as a learning agent's are
+    ep = np.repeat(np.arange(3000), lengths)
+    n = len(ep)
+    obs = np.arange(n, dtype=np.float32)[:, None].repeat(4, 1)
+    data = TransitionData(obs, np.zeros((n, 1), np.float32), np.zeros(n, np.float32), obs + 1, np.zeros(n, bool),
+                          np.zeros(n, bool), ep, ep.astype(np.float32), np.zeros(n, np.int64),
+                          attrs={"env_id": "InvertedPendulum-v5"})
+    save_dataset(data, tmp_path / "data.h5")
+
+    def split(quality, max_rows=None):
+        out = tmp_path / f"{quality}-{max_rows}.h5"
+        return run_split(SplitConfig(str(tmp_path / "data.h5"), str(out), quality=quality, max_rows=max_rows))
+
+    low, medium = split("low"), split("medium")
+    assert low.transitions == medium.transitions == 4000 and low.episodes == 2000
+    assert load_dataset(medium.output).episode_index.min() >= 2000
+    assert split("low", 1000).transitions == split("medium", 1000).transitions == 1000
+    assert split("medium", 10**6).transitions == 4000  # --max-rows above the low set's size: still the low size
 
 
 def test_split_out_of_range_is_refused(ip_data, tmp_path):

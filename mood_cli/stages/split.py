@@ -91,9 +91,10 @@ def run_split(cfg: SplitConfig) -> SplitResult:
                         f"collect at least {stop} episodes or use --episodes {start}:{have}")
     rows = np.flatnonzero((data.episode_index >= start) & (data.episode_index < stop))
     target = cfg.max_rows
-    if cfg.quality == "medium" and target is None:
+    if cfg.quality == "medium":  # as many transitions as the low set, and no more than --max-rows
         lo, hi = QUALITIES["low"]
-        target = int(((data.episode_index >= lo) & (data.episode_index < hi)).sum())
+        low_rows = int(((data.episode_index >= lo) & (data.episode_index < hi)).sum())
+        target = low_rows if target is None else min(target, low_rows)
     return _write(cfg, data, rows, out, {"range": [start, stop]}, target)
 
 
