@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 
 from common import machine
-from world_step import real_steps_per_second
+from world_step import around_real_env
 
 from mood_cli.stages.collect import CollectConfig, run_collect
 
@@ -34,11 +34,10 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="mood-bench-"))
     print(f"{'env':22s} {'raw before':>11s} {'collect':>9s} {'raw after':>10s} {'ratio':>6s} {'transitions':>12s}")
     for env_id in args.envs:
-        before = real_steps_per_second(env_id)
-        episodes = args.episodes or EPISODES.get(env_id, 1000)
-        res = run_collect(CollectConfig(env=env_id, episodes=episodes, output=str(work / f"{env_id}.h5"), quiet=True))
-        after = real_steps_per_second(env_id)
-        ratio = res.steps_per_second / ((before + after) / 2)
+        cfg = CollectConfig(env=env_id, episodes=args.episodes or EPISODES.get(env_id, 1000),
+                            output=str(work / f"{env_id}.h5"), quiet=True)
+        real, before, after, res = around_real_env(env_id, lambda cfg=cfg: run_collect(cfg))
+        ratio = res.steps_per_second / real
         print(f"{env_id:22s} {before:11,.0f} {res.steps_per_second:9,.0f} {after:10,.0f} {ratio:6.0%} "
               f"{res.transitions:12,d}")
 

@@ -12,11 +12,15 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import gymnasium as gym
 import torch
 from common import best_of, build_worlds, machine
+
+T = TypeVar("T")
 
 
 def real_steps_per_second(env_id: str, steps: int = 5000) -> float:
@@ -34,6 +38,18 @@ def real_steps_per_second(env_id: str, steps: int = 5000) -> float:
     return steps / best_of(run, repeat=3)
 
 
+def around_real_env(env_id: str, work: Callable[[], T]) -> tuple[float, float, float, T]:
+    """Run ``work`` between two readings of the real env's rate: ``(mean, before, after, result)``.
+
+    This VM's speed drifts by up to a third within a minute, and a reading right after minutes of
+    matrix products is lower, so a ratio against one reading measures the drift as much as the code.
+    """
+    before = real_steps_per_second(env_id)
+    result = work()
+    after = real_steps_per_second(env_id)
+    return (before + after) / 2, before, after, result
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--envs", nargs="+", default=["InvertedPendulum-v5", "Hopper-v5", "Walker2d-v5",
@@ -44,24 +60,27 @@ def main() -> None:
     print(f"machine: {machine()}")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="mood-bench-"))
     for env_id in args.envs:
-        before = real_steps_per_second(env_id)
         worlds = build_worlds(env_id, work / env_id)
-        rates: dict[str, list[float]] = {}
-        for kind, (world, starts) in worlds.items():
-            for b in args.batches:
-                s = starts[torch.randint(len(starts), (b,), generator=torch.Generator().manual_seed(0))]
-                a = torch.rand(b, world.act_dim) * 2 - 1
-                world.generator = torch.Generator().manual_seed(0)
-                with torch.inference_mode():
-                    t = best_of(lambda w=world, s=s, a=a: w.step(s, a), repeat=5, number=3)
-                rates.setdefault(kind, []).append(b / t)
-        after = real_steps_per_second(env_id)
-        real = (before + after) / 2  # this VM's speed drifts; the models ran between the two readings
+
+        def time_models(worlds=worlds) -> dict[str, list[float]]:
+            rates: dict[str, list[float]] = {}
+            for kind, (world, starts) in worlds.items():
+                for b in args.batches:
+                    s = starts[torch.randint(len(starts), (b,), generator=torch.Generator().manual_seed(0))]
+                    a = torch.rand(b, world.act_dim) * 2 - 1
+                    world.generator = torch.Generator().manual_seed(0)
+                    with torch.inference_mode():
+                        t = best_of(lambda w=world, s=s, a=a: w.step(s, a), repeat=5, number=3)
+                    rates.setdefault(kind, []).append(b / t)
+            return rates
+
+        real, before, after, rates = around_real_env(env_id, time_models)
         print(f"\n{env_id}: real env {real:,.0f} steps/s (random actions, 1 env; {before:,.0f} before the "
               f"models, {after:,.0f} after)")
         print(f"{'model':10s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
         for kind, row in rates.items():
             print(f"{kind:10s} " + " ".join(f"{f'{r:,.0f} ({r / real:5.1f}x)':>22s}" for r in row))
+
 
 if __name__ == "__main__":
     main()
