@@ -134,6 +134,8 @@ def test_other_hostile_arguments(ip_data, ip_world, tmp_path):
     check(["split", str(ip_data), "--episodes", "50:9999", "-o", str(out)], "has only", out)
     check(["split", str(ip_data), "--episodes", "9:3", "-o", str(out)], "empty", out)
     check(["split", str(ip_data), "--quality", "best", "-o", str(out)], "unknown --quality", out)
+    for rows in ("0", "-5"):
+        check(["split", str(ip_data), "--quality", "medium", "--max-rows", rows, "-o", str(out)], "--max-rows", out)
     check(["split", str(ip_data), "--quality", "low", "-o", str(tmp_path)], "is a folder", None)
     check(["split", str(ip_data), "--quality", "low", "-o", str(ip_data)], "also an input", None)
     pt = tmp_path / "f.pt"

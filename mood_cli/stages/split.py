@@ -76,6 +76,8 @@ def run_split(cfg: SplitConfig) -> SplitResult:
         raise MoodError("give exactly one of --quality (low, medium), --episodes START:STOP or --states START:STOP")
     if cfg.quality is not None and cfg.quality not in QUALITIES:
         raise MoodError(f"unknown --quality '{cfg.quality}': choose low or medium")
+    if cfg.max_rows is not None and cfg.max_rows < 1:
+        raise MoodError(f"--max-rows must be at least 1, got {cfg.max_rows}: leave it out to keep every row")
     out = check_output_path(cfg.output, [cfg.data])
     data = load_dataset(cfg.data)
     if cfg.states is not None:
