@@ -16,15 +16,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
-import gymnasium as gym
 import torch
 from common import best_of, build_worlds, machine
+
+from mood_cli.environments import make_env
 
 T = TypeVar("T")
 
 
 def real_steps_per_second(env_id: str, steps: int = 5000) -> float:
-    env = gym.make(env_id)
+    env = make_env(env_id)  # gymnasium.make, with MuJoCo warnings kept out of MUJOCO_LOG.TXT
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(steps)]

@@ -11,10 +11,12 @@ its [low, high] range (the gymnasium v5 rules of REFERENCE section 3).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import torch
 from torch import Tensor
@@ -92,9 +94,27 @@ def terminated_by(rule: list[dict[str, Any]] | tuple[dict[str, Any], ...], next_
     return done
 
 
+#: MuJoCo warnings that say nothing to a mood user: gymnasium's own half_cheetah.xml uses the
+#: ``settotalmass`` attribute that MuJoCo 4 deprecates, once per env instance.
+KNOWN_MUJOCO_WARNINGS = ("compiler attribute 'settotalmass' is deprecated",)
+
+
+def _mujoco_warning(message: str) -> None:
+    """MuJoCo's warnings on stderr, less the known ones, and no ``MUJOCO_LOG.TXT`` in the cwd."""
+    if not any(known in message for known in KNOWN_MUJOCO_WARNINGS):
+        print(f"MuJoCo warning: {message}", file=sys.stderr)
+
+
 def make_env(env_id: str, seed: int | None = None) -> gym.Env:
-    """``gymnasium.make`` with one clear error line for an unknown or broken id."""
+    """``gymnasium.make`` with one clear error line for an unknown or broken id.
+
+    MuJoCo's default warning handler prints every warning and appends it to ``MUJOCO_LOG.TXT`` in
+    the working directory; unless the caller installed a handler of their own, mood routes them
+    through :func:`_mujoco_warning` instead.
+    """
     env_spec(env_id)
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_mujoco_warning)
     try:
         env = gym.make(env_id)
     except Exception as exc:  # noqa: BLE001 - gymnasium raises several error types

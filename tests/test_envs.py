@@ -10,11 +10,11 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from mood_cli import grid
+from mood_cli import environments, grid
 from mood_cli.artifacts import load_checkpoint
 from mood_cli.cli import app
 from mood_cli.datasets import TransitionData, load_dataset, save_dataset
-from mood_cli.environments import RealEnv, env_facts, env_spec, terminated_by
+from mood_cli.environments import RealEnv, env_facts, env_spec, make_env, terminated_by
 from mood_cli.errors import MoodError
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.split import SplitConfig, run_split
@@ -24,18 +24,13 @@ from .conftest import ROOT
 GRID = grid.GRID_ID
 
 
-@pytest.fixture(autouse=True)
-def _in_tmp(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory on warnings
-
-
 # --- termination rules -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("env_id, steps", [("Hopper-v5", 600), ("Walker2d-v5", 600), ("HalfCheetah-v5", 300),
                                            ("InvertedPendulum-v5", 300)])
 def test_termination_rule_agrees_with_the_env_on_real_transitions(env_id, steps):
     rule = env_spec(env_id).termination
-    env = gym.make(env_id)
+    env = make_env(env_id)
     env.action_space.seed(0)
     obs, _ = env.reset(seed=0)
     flags, nexts = [], []
@@ -203,3 +198,18 @@ def test_pipeline_on_each_env(tmp_path, env_id, graph):
     assert world["facts"]["termination"] == facts["termination"]  # the env's own rule travels with the model
     ev = json.loads((r / "eval.json").read_text())
     assert ev["env_id"] == env_id and ev["episodes"] == 2 and all(np.isfinite(ev["returns"]))
+
+
+def test_halfcheetah_makes_no_mujoco_log_and_no_known_warning(tmp_path, monkeypatch, capfd):
+    """gymnasium's half_cheetah.xml trips MuJoCo 4's settotalmass deprecation once per instance;
+    mood must neither print it nor leave MUJOCO_LOG.TXT in the user's directory."""
+    monkeypatch.chdir(tmp_path)
+    env = make_env("HalfCheetah-v5")
+    env.close()
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert "settotalmass" not in capfd.readouterr().err
+
+
+def test_other_mujoco_warnings_still_reach_stderr(capsys):
+    environments._mujoco_warning("Nan, Inf or huge value in QACC at DOF 0")
+    assert "MuJoCo warning: Nan, Inf or huge value in QACC" in capsys.readouterr().err
