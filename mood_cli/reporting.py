@@ -191,6 +191,7 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     if not root_path.is_dir():
         raise MoodError(f"experiment folder {root} does not exist: run examples/Makefile first")
     cells: dict[tuple[str, str, str], list[dict]] = {}
+    budgets: dict[str, set[int]] = {}  # algorithm -> training episodes at the counted runs' final points
     unfinished: list[str] = []
     for cfg_path in sorted(root_path.rglob("config.yaml")):
         cfg = yaml.safe_load(cfg_path.read_text()) or {}
@@ -201,6 +202,7 @@ def run_grid_report(root: str, output: str) -> ReportResult:
             continue
         run = read_run(cfg_path.parent)
         env = str(run["env"]).split("-v")[0]
+        budgets.setdefault(str(run["algo"]), set()).add(run["curve"][-1][0])
         for setting in _columns(cfg):
             cells.setdefault((env, setting, run["method"]), []).append(run)
     if not cells and unfinished:
@@ -237,6 +239,8 @@ def run_grid_report(root: str, output: str) -> ReportResult:
             top = tops.get((env, setting.split("-")[1]))
             line.append(("-" if top is None else f"{top:.0f}") + (f" [paper {paper[-1]}]" if paper else ""))
             md.write("| " + " | ".join(line) + " |\n")
+    md.write("\nTraining episodes at the final point: "
+             + ", ".join(f"{algo} {' / '.join(map(str, sorted(n)))}" for algo, n in sorted(budgets.items())) + "\n")
     if unfinished:
         md.write(f"\nNot counted, unfinished ({len(unfinished)}): " + ", ".join(unfinished) + "\n")
     out = Path(output)

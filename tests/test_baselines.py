@@ -149,6 +149,8 @@ def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
     assert cells == {("ppo-low", "MOOD-CRL"), ("ppo-low", "Online"), ("ppo-medium", "Online"),
                      ("reinforce-low", "OptiDICE"), ("ppo-low", "OptiDICE")}
     assert "[paper 760]" in res.table_markdown and res.plot_path.read_bytes()[:4] == b"\x89PNG"
+    budget = {r["method"]: r["episodes"] for r in res.rows}  # the table states each algorithm's budget
+    assert f"at the final point: optidice {budget['OptiDICE']}, ppo {budget['MOOD-CRL']}" in res.table_markdown
     # a run without result.json (still running, or killed) is listed, not counted: its last point is not final
     (root / "c" / "optidice" / "result.json").unlink()
     res = run_grid_report(str(root), str(tmp_path / "report"))
