@@ -113,8 +113,9 @@ def make_env(env_id: str, seed: int | None = None) -> gym.Env:
     through :func:`_mujoco_warning` instead.
     """
     env_spec(env_id)
-    if mujoco.get_mju_user_warning() is None:
-        mujoco.set_mju_user_warning(_mujoco_warning)
+    get, put = getattr(mujoco, "get_mju_user_warning", None), getattr(mujoco, "set_mju_user_warning", None)
+    if get is not None and put is not None and get() is None:  # both exist in the bindings since 2.x
+        put(_mujoco_warning)
     try:
         env = gym.make(env_id)
     except Exception as exc:  # noqa: BLE001 - gymnasium raises several error types
