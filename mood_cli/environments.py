@@ -113,8 +113,9 @@ def make_env(env_id: str, seed: int | None = None) -> gym.Env:
     through :func:`_mujoco_warning` instead.
     """
     env_spec(env_id)
+    # MuJoCo deprecates mju_user_warning for mju_setLogHandler: where a binding has dropped it, skip.
     get, put = getattr(mujoco, "get_mju_user_warning", None), getattr(mujoco, "set_mju_user_warning", None)
-    if get is not None and put is not None and get() is None:  # both exist in the bindings since 2.x
+    if get is not None and put is not None and get() is None:
         put(_mujoco_warning)
     try:
         env = gym.make(env_id)
