@@ -4,6 +4,7 @@
 #   make -f examples/Makefile PRESET=fast ENVS=Hopper -j2        # one env at the fast preset, 2 jobs
 #   make -f examples/Makefile runs/paper/Hopper/ppo-low/MOOD-CRL/seed0.pt   # one cell, one seed
 #   make -f examples/Makefile report                            # the figure and table from what exists
+#   make -f examples/Makefile grid-ood                          # the grid OOD experiment (CNF against MLP)
 #
 # Stages shared by several runs (data, splits, flows, worlds) are built once; independent runs go side
 # by side with -j (each process gets one torch thread); a rerun skips finished artifacts and the
@@ -56,7 +57,7 @@ world_MOOD-RL := rl
 world_MOPO := mopo
 world_MLP := mlp
 
-.PHONY: all report
+.PHONY: all report grid-ood
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 .SECONDARY:
@@ -116,3 +117,27 @@ all: $(ALL_RUNS)
 
 report:
 	$(MOOD) report --grid $(ROOT) -o $(ROOT)/report
+
+# --- the grid OOD experiment (docs/grid_experiment.md) ------------------------------------------------------
+# Every (free cell, move) pair of the 15x15 grid; CNF and MLP worlds fit on the states s >= 45 and scored on
+# all of them. One seed (0), the paper's budgets on either preset: about 5 minutes on one thread.
+GRID_ROOT ?= runs/grid-ood
+GRID_FLOW_EPOCHS ?= 2000
+GRID_MAPPER_EPOCHS ?= 1000
+
+grid-ood: $(GRID_ROOT)/report/grid_errors.md
+
+$(GRID_ROOT)/all.h5:
+	$(MOOD) collect --env mood/Grid15x15-v0 --exhaustive --seed 0 -q -o $@
+$(GRID_ROOT)/seen.h5: $(GRID_ROOT)/all.h5
+	$(MOOD) split $< --states 45:225 -o $@
+$(GRID_ROOT)/unseen.h5: $(GRID_ROOT)/all.h5
+	$(MOOD) split $< --states 0:45 -o $@
+$(GRID_ROOT)/flow.pt: $(GRID_ROOT)/seen.h5
+	$(MOOD) fit-flow $< --graph graphs/grid.yaml --epochs $(GRID_FLOW_EPOCHS) --batch-size 64 --resume -q -o $@
+$(GRID_ROOT)/cnf.pt: $(GRID_ROOT)/seen.h5 $(GRID_ROOT)/flow.pt $(GRID_ROOT)/unseen.h5
+	$(MOOD) fit-mapper $< --flow $(word 2,$^) --epochs $(GRID_MAPPER_EPOCHS) --test $(word 3,$^) --resume -q -o $@
+$(GRID_ROOT)/mlp.pt: $(GRID_ROOT)/seen.h5 $(GRID_ROOT)/unseen.h5
+	$(MOOD) fit-mapper $< --kind mlp --epochs $(GRID_MAPPER_EPOCHS) --test $(word 2,$^) --resume -q -o $@
+$(GRID_ROOT)/report/grid_errors.md: $(GRID_ROOT)/cnf.pt $(GRID_ROOT)/mlp.pt $(GRID_ROOT)/all.h5
+	$(MOOD) grid-errors --world CNF=$(word 1,$^) --world MLP=$(word 2,$^) --data $(word 3,$^) -o $(GRID_ROOT)/report
