@@ -1,0 +1,48 @@
+"""Which of the grid's per-cell goals MOOD-CRL meets, read from `mood report --grid`'s results.csv.
+
+The goals (issue 5): MOOD-CRL's final return at or above the paper's MOOD-CRL, at least 0.9x Online at
+the same budget, and above MOPO, MLP and OptiDICE. Comparisons are of means over seeds.
+
+    python scripts/grid_goals.py runs/fast/report/results.csv
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from collections import Counter
+
+GOALS = ("paper", "0.9x Online", "> MOPO", "> MLP", "> OptiDICE")
+
+
+def goals(path: str) -> list[tuple[str, str, dict[str, bool]]]:
+    """One (env, setting, {goal: met}) per cell that has MOOD-CRL, Online and the three baselines."""
+    cells: dict[tuple[str, str], dict[str, dict[str, str]]] = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            cells.setdefault((row["env"], row["setting"]), {})[row["method"]] = row
+    out = []
+    for (env, setting), m in cells.items():
+        if not {"MOOD-CRL", "Online", "MOPO", "MLP", "OptiDICE"} <= m.keys():
+            continue
+        crl = float(m["MOOD-CRL"]["return"])
+        paper = m["MOOD-CRL"]["paper"]
+        met = {"paper": bool(paper) and crl >= float(paper), "0.9x Online": crl >= 0.9 * float(m["Online"]["return"])}
+        met.update({f"> {b}": crl > float(m[b]["return"]) for b in ("MOPO", "MLP", "OptiDICE")})
+        out.append((env, setting, met))
+    return out
+
+
+def main(path: str) -> None:
+    rows = goals(path)
+    print("| env | setting | " + " | ".join(GOALS) + " | met |")
+    print("|---" * (len(GOALS) + 3) + "|")
+    for env, setting, met in rows:
+        print(f"| {env} | {setting} | " + " | ".join("yes" if met[g] else "no" for g in GOALS)
+              + f" | {sum(met.values())} / {len(GOALS)} |")
+    counts = Counter(g for _, _, met in rows for g in GOALS if met[g])
+    print(f"\nCells meeting each goal, of {len(rows)}: " + ", ".join(f"{g} {counts[g]}" for g in GOALS))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "runs/fast/report/results.csv")

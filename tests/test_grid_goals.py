@@ -1,0 +1,29 @@
+"""scripts/grid_goals.py: the per-cell goal check read from `mood report --grid`'s results.csv."""
+
+import importlib.util
+
+from .conftest import ROOT
+
+spec = importlib.util.spec_from_file_location("grid_goals", ROOT / "scripts" / "grid_goals.py")
+grid_goals = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(grid_goals)
+
+CSV = """env,setting,method,return,se,seeds,episodes,paper
+Hopper,ppo-low,Online,300,5,3,1500,565
+Hopper,ppo-low,MOOD-CRL,280,9,3,1500,280
+Hopper,ppo-low,MOPO,290,1,3,1500,215
+Hopper,ppo-low,MLP,100,50,3,1500,55
+Hopper,ppo-low,OptiDICE,280,2,3,600,120
+Hopper,ppo-medium,MOOD-CRL,300,2,3,1500,400
+"""
+
+
+def test_goals_compare_means_and_skip_incomplete_cells(tmp_path, capsys):
+    path = tmp_path / "results.csv"
+    path.write_text(CSV)
+    rows = grid_goals.goals(str(path))
+    assert rows == [("Hopper", "ppo-low", {"paper": True, "0.9x Online": True, "> MOPO": False, "> MLP": True,
+                                          "> OptiDICE": False})]  # a tie is not "above"; ppo-medium lacks baselines
+    grid_goals.main(str(path))
+    out = capsys.readouterr().out
+    assert "| Hopper | ppo-low | yes | yes | no | yes | no | 3 / 5 |" in out and "paper 1, 0.9x Online 1" in out
