@@ -1,6 +1,7 @@
 """examples/Makefile: one cell pulls in exactly its shared stages, and the grid OOD experiment runs as one
 command at a tiny budget and is not rebuilt by a rerun."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -13,8 +14,9 @@ pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU 
 
 
 def make(*args: str) -> subprocess.CompletedProcess:
+    """Run examples/Makefile from the repo root, with make's messages in English."""
     return subprocess.run(["make", "-f", str(ROOT / "examples" / "Makefile"), *args], cwd=ROOT,
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
 
 
 def test_one_cell_builds_data_split_flow_world_then_policy(tmp_path):
