@@ -12,7 +12,8 @@ import csv
 import sys
 from collections import Counter
 
-GOALS = ("paper", "0.9x Online", "> MOPO", "> MLP", "> OptiDICE")
+BASELINES = ("MOPO", "MLP", "OptiDICE")
+GOALS = ("paper", "0.9x Online", *(f"> {b}" for b in BASELINES))
 
 
 def goals(path: str) -> list[tuple[str, str, dict[str, bool]]]:
@@ -23,12 +24,12 @@ def goals(path: str) -> list[tuple[str, str, dict[str, bool]]]:
             cells.setdefault((row["env"], row["setting"]), {})[row["method"]] = row
     out = []
     for (env, setting), m in cells.items():
-        if not {"MOOD-CRL", "Online", "MOPO", "MLP", "OptiDICE"} <= m.keys():
+        if not {"MOOD-CRL", "Online", *BASELINES} <= m.keys():
             continue
         crl = float(m["MOOD-CRL"]["return"])
         paper = m["MOOD-CRL"]["paper"]
         met = {"paper": bool(paper) and crl >= float(paper), "0.9x Online": crl >= 0.9 * float(m["Online"]["return"])}
-        met.update({f"> {b}": crl > float(m[b]["return"]) for b in ("MOPO", "MLP", "OptiDICE")})
+        met.update({f"> {b}": crl > float(m[b]["return"]) for b in BASELINES})
         out.append((env, setting, met))
     return out
 
