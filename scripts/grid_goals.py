@@ -16,12 +16,27 @@ BASELINES = ("MOPO", "MLP", "OptiDICE")
 GOALS = ("paper", "0.9x Online", *(f"> {b}" for b in BASELINES))
 
 
+COLUMNS = {"env", "setting", "method", "return", "paper"}
+
+
 def goals(path: str) -> list[tuple[str, str, dict[str, bool]]]:
-    """One (env, setting, {goal: met}) per cell that has MOOD-CRL, Online and the three baselines."""
+    """One (env, setting, {goal: met}) per cell that has MOOD-CRL, Online and the three baselines.
+
+    Raises ValueError, naming the fix, for a file that is missing or is not the report's CSV.
+    """
     cells: dict[tuple[str, str], dict[str, dict[str, str]]] = {}
-    with open(path, newline="") as f:
-        for row in csv.DictReader(f):
-            cells.setdefault((row["env"], row["setting"]), {})[row["method"]] = row
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            missing = COLUMNS - set(reader.fieldnames or ())
+            if missing:
+                raise ValueError(f"{path} has no column {', '.join(sorted(missing))}: pass the results.csv that "
+                                 "`mood report --grid ROOT -o DIR` writes into DIR")
+            for row in reader:
+                cells.setdefault((row["env"], row["setting"]), {})[row["method"]] = row
+    except OSError as exc:
+        raise ValueError(f"cannot read {path} ({exc.strerror}): run `mood report --grid ROOT -o DIR` first "
+                         "and pass DIR/results.csv") from None
     out = []
     for (env, setting), m in cells.items():
         if not {"MOOD-CRL", "Online", *BASELINES} <= m.keys():
@@ -46,4 +61,8 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "runs/fast/report/results.csv")
+    try:
+        main(sys.argv[1] if len(sys.argv) > 1 else "runs/fast/report/results.csv")
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)

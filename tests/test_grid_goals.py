@@ -27,3 +27,16 @@ def test_goals_compare_means_and_skip_incomplete_cells(tmp_path, capsys):
     grid_goals.main(str(path))
     out = capsys.readouterr().out
     assert "| Hopper | ppo-low | yes | yes | no | yes | no | 3 / 5 |" in out and "paper 1, 0.9x Online 1" in out
+
+
+def test_a_missing_or_foreign_csv_is_one_line_and_exit_2(tmp_path):
+    import subprocess
+    import sys
+
+    foreign = tmp_path / "other.csv"
+    foreign.write_text("a,b\n1,2\n")
+    for path, says in ((tmp_path / "none.csv", "cannot read"), (foreign, "has no column env, method, paper")):
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "grid_goals.py"), str(path)],
+                              capture_output=True, text=True)
+        assert proc.returncode == 2 and proc.stdout == ""
+        assert proc.stderr.count("\n") == 1 and says in proc.stderr and "mood report --grid" in proc.stderr
