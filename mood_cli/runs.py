@@ -36,8 +36,23 @@ def run_dir_for(output: str | Path) -> Path:
     return output.with_suffix("") if output.suffix else output.with_name(output.name + "_run")
 
 
+def _last_wall_s(lines: list[str]) -> float:
+    """The ``wall_s`` of the last row of a metrics CSV's lines (0 when there is none)."""
+    rows = list(csv.DictReader(lines))
+    try:
+        return float(rows[-1]["wall_s"]) if rows else 0.0
+    except (KeyError, TypeError, ValueError):
+        return 0.0
+
+
 class RunDir:
-    """A run folder with an append-only metrics CSV (flushed per row, so a killed run keeps its log)."""
+    """A run folder with an append-only metrics CSV (flushed per row, so a killed run keeps its log).
+
+    A resumed run's clock continues from the last kept row's ``wall_s``, so ``wall_s`` in
+    ``metrics.csv``, ``log.txt`` and ``result.json`` adds up the run's segments, about what an
+    uninterrupted run takes (the killed segment's work after its last checkpoint is redone, and
+    counted once).
+    """
 
     def __init__(self, path: str | Path, config: dict[str, Any], resume_rows: int | None = None) -> None:
         """``resume_rows``: continue a killed run whose checkpoint had written that many metric rows."""
@@ -53,6 +68,7 @@ class RunDir:
             with atomic_write(metrics) as tmp:
                 tmp.write_text("".join(kept))
             self.rows = max(len(kept) - 1, 0)
+            self.start -= _last_wall_s(kept)
         mode = "a" if resume_rows is not None else "w"
         self._metrics = open(metrics, mode, newline="")  # noqa: SIM115
         self._writer: csv.DictWriter | None = None

@@ -1,6 +1,7 @@
 """kill -9, then --resume: the result equals an uninterrupted run's. Same seed: same data, same metrics."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -23,6 +24,11 @@ def mood_cmd(*args):
 def metrics(path):
     with open(path, newline="") as f:
         return [{k: v for k, v in row.items() if k != "wall_s"} for row in csv.DictReader(f)]
+
+
+def wall_s(path):
+    with open(path, newline="") as f:
+        return [float(row["wall_s"]) for row in csv.DictReader(f)]
 
 
 def kill_after_checkpoint(args, run_dir, timeout=240):
@@ -57,6 +63,7 @@ def test_fit_flow_resumes_to_the_same_result(ip_data, tmp_path):
     a, b = state(tmp_path / "full.pt", "flow_state"), state(out, "flow_state")
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert metrics(tmp_path / "full" / "metrics.csv") == metrics(tmp_path / "cut" / "metrics.csv")
+    assert wall_s(tmp_path / "cut" / "metrics.csv") == sorted(wall_s(tmp_path / "cut" / "metrics.csv"))
     assert not (tmp_path / "cut" / "resume.pt").exists()
 
 
@@ -70,6 +77,21 @@ def test_train_policy_resumes_to_the_same_result(ip_world, tmp_path):
     a, b = state(tmp_path / "full.pt", "policy_state"), state(out, "policy_state")
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert metrics(tmp_path / "full" / "metrics.csv") == metrics(tmp_path / "cut" / "metrics.csv")
+    assert wall_s(tmp_path / "cut" / "metrics.csv") == sorted(wall_s(tmp_path / "cut" / "metrics.csv"))
+
+
+def test_resumed_clock_continues(tmp_path):
+    """wall_s in metrics.csv and result.json adds up the segments instead of restarting at 0."""
+    from mood_cli.runs import RunDir
+
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "metrics.csv").write_text("wall_s,epoch\n400.5,1\n1000.0,2\n1500.0,3\n")
+    run = RunDir(tmp_path / "r", {"epochs": 5}, resume_rows=2)  # the checkpoint had written rows 1 and 2
+    run.metric({"epoch": 3})
+    run.finish({"done": True})
+    assert wall_s(tmp_path / "r" / "metrics.csv")[:2] == [400.5, 1000.0]
+    assert 1000.0 <= wall_s(tmp_path / "r" / "metrics.csv")[2] < 1100.0
+    assert 1000.0 <= json.loads((tmp_path / "r" / "result.json").read_text())["wall_s"] < 1100.0
 
 
 def test_resume_with_other_options_is_refused(ip_data, tmp_path):
