@@ -1,0 +1,115 @@
+"""What a grid of runs cost: single-thread hours per env and stage, measured from the run folders.
+
+Each finished stage's run folder holds ``config.yaml`` (its budget) and ``result.json`` (its
+``wall_s``); unfinished ones have no ``result.json`` and are left out. A run resumed with an older
+mood restarted its clock, so where ``metrics.csv``'s ``wall_s`` goes backwards the segments are
+added up. ``--scale-to paper`` also gives each stage's time at another preset's budgets (read from
+``examples/Makefile``): time is taken as linear in epochs for the model fits and in episodes for the
+policy runs, a lower bound for the policies, whose episodes lengthen as they improve.
+
+    python scripts/grid_cost.py runs/fast --scale-to paper
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import yaml
+
+MAKEFILE = Path(__file__).resolve().parent.parent / "examples" / "Makefile"
+# stage -> the Makefile variable holding its budget (epochs or episodes); collect is not scaled
+BUDGET_VARS = {"flow": "FLOW_EPOCHS", "mapper": "MAPPER_EPOCHS", "mlp": "MAPPER_EPOCHS", "mopo": "MAPPER_EPOCHS",
+               "reinforce": "REINFORCE_EPISODES", "ppo": "PPO_EPISODES", "online-reinforce": "REINFORCE_EPISODES",
+               "online-ppo": "PPO_EPISODES", "optidice": "OPTIDICE_EPISODES"}
+
+
+def preset_budgets(preset: str, makefile: Path = MAKEFILE) -> dict[str, int]:
+    """The ``NAME ?= value`` budgets of one preset's ``ifeq`` block in the Makefile."""
+    text = makefile.read_text()
+    block = re.search(rf"ifeq \(\$\(PRESET\),{re.escape(preset)}\)\n(.*?)\n(?:else|endif)", text, re.S)
+    if block is None:
+        raise ValueError(f"{makefile} has no preset {preset!r}: use one of its PRESET values (paper, fast)")
+    return {k: int(v) for k, v in re.findall(r"^(\w+) \?= (\d+)$", block.group(1), re.M)}
+
+
+def stage_of(cfg: dict) -> tuple[str, int | None]:
+    """(stage, budget) of a run folder's config: the stage name and its epochs or episodes."""
+    if "exhaustive" in cfg:
+        return "collect", None
+    if "transforms" in cfg:
+        return "flow", cfg["epochs"]
+    if cfg.get("kind") in ("flow", "mlp", "mopo"):
+        return ("mapper" if cfg["kind"] == "flow" else cfg["kind"]), cfg["epochs"]
+    if "algo" in cfg:
+        algo = cfg["algo"]
+        return (algo if algo == "optidice" or not cfg.get("env") else f"online-{algo}"), cfg["episodes"]
+    raise ValueError("not a collect, fit-flow, fit-mapper or train-policy run")
+
+
+def wall_s(run: Path) -> float:
+    """The run's time: ``result.json``'s ``wall_s`` plus any segment an older resume left out."""
+    total = float(json.loads((run / "result.json").read_text())["wall_s"])
+    metrics = run / "metrics.csv"
+    if metrics.is_file():
+        with open(metrics, newline="") as f:
+            w = [float(r["wall_s"]) for r in csv.DictReader(f) if r.get("wall_s")]
+        total += sum(w[i - 1] for i in range(1, len(w)) if w[i] < w[i - 1])
+    return total
+
+
+def cost(root: str) -> dict[str, dict[str, list[tuple[float, int | None]]]]:
+    """env -> stage -> [(seconds, budget)] of every finished stage under ``root/ENV/``."""
+    base = Path(root)
+    if not base.is_dir():
+        raise ValueError(f"{root} is not a folder: pass a grid folder such as runs/fast (examples/Makefile's ROOT)")
+    out: dict[str, dict[str, list[tuple[float, int | None]]]] = defaultdict(lambda: defaultdict(list))
+    for result in sorted(base.glob("*/**/result.json")):
+        run = result.parent
+        cfg_path = run / "config.yaml"
+        if not cfg_path.is_file():
+            continue
+        try:
+            stage, budget = stage_of(yaml.safe_load(cfg_path.read_text()) or {})
+            seconds = wall_s(run)
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{run} is not a finished mood run ({exc}): remove it or rerun its stage") from None
+        out[result.relative_to(base).parts[0]][stage].append((seconds, budget))
+    if not out:
+        raise ValueError(f"{root} holds no finished runs: run examples/Makefile with ROOT={root} first")
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("root", help="grid folder (examples/Makefile's ROOT), e.g. runs/fast")
+    parser.add_argument("--scale-to", metavar="PRESET", help="also give the time at this preset's budgets")
+    args = parser.parse_args(argv)
+    try:
+        target = preset_budgets(args.scale_to) if args.scale_to else None
+        table = cost(args.root)
+    except (OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    head = "| env | stage | runs | single-thread h |" + (f" at {args.scale_to} budgets, h |" if target else "")
+    print(head)
+    print("|---" * (head.count("|") - 1) + "|")
+    for env, stages in table.items():
+        totals = [0.0, 0.0]
+        for stage, runs in sorted(stages.items()):
+            hours = sum(s for s, _ in runs) / 3600
+            scaled = sum(s * (target[BUDGET_VARS[stage]] / b if b else 1.0) for s, b in runs) / 3600 if target else 0.0
+            totals[0] += hours
+            totals[1] += scaled
+            print(f"| {env} | {stage} | {len(runs)} | {hours:.2f} |" + (f" {scaled:.1f} |" if target else ""))
+        print(f"| {env} | **all** | {sum(map(len, stages.values()))} | **{totals[0]:.2f}** |"
+              + (f" **{totals[1]:.1f}** |" if target else ""))
+
+
+if __name__ == "__main__":
+    main()

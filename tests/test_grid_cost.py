@@ -1,0 +1,63 @@
+"""scripts/grid_cost.py: single-thread hours per env and stage from the run folders, scaled to a preset."""
+
+import importlib.util
+import json
+import subprocess
+import sys
+
+import yaml
+
+from .conftest import ROOT
+
+spec = importlib.util.spec_from_file_location("grid_cost", ROOT / "scripts" / "grid_cost.py")
+grid_cost = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(grid_cost)
+
+
+def run_folder(path, config, wall, metrics=None):
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(yaml.safe_dump(config))
+    (path / "result.json").write_text(json.dumps({"wall_s": wall}))
+    if metrics is not None:
+        (path / "metrics.csv").write_text("wall_s,episodes\n" + "".join(f"{w},{i}\n" for i, w in enumerate(metrics)))
+
+
+def grid(tmp_path):
+    root = tmp_path / "fast"
+    run_folder(root / "Hopper" / "data", {"env": "Hopper-v5", "episodes": 3000, "exhaustive": False}, 36.0)
+    run_folder(root / "Hopper" / "models" / "flow-crl-low", {"transforms": 5, "epochs": 100}, 360.0)
+    run_folder(root / "Hopper" / "models" / "world-mopo-low", {"kind": "mopo", "epochs": 50}, 180.0)
+    # resumed by an older mood: its clock went from 200 back to 50, so the run took 200 + 150 s
+    run_folder(root / "Hopper" / "ppo-low" / "MOOD-CRL" / "seed0", {"algo": "ppo", "env": None, "episodes": 1500},
+               150.0, metrics=[100, 200, 50, 150])
+    run_folder(root / "Hopper" / "online-ppo" / "seed0", {"algo": "ppo", "env": "Hopper-v5", "episodes": 1500}, 72.0)
+    (root / "Hopper" / "ppo-low" / "MOOD-CRL" / "seed1").mkdir()  # unfinished: no result.json, not counted
+    return root
+
+
+def test_stages_are_summed_and_scaled_by_the_makefiles_budgets(tmp_path, capsys):
+    table = grid_cost.cost(str(grid(tmp_path)))
+    assert {k: [s for s, _ in v] for k, v in table["Hopper"].items()} == {
+        "collect": [36.0], "flow": [360.0], "mopo": [180.0], "ppo": [350.0], "online-ppo": [72.0]}
+    paper = grid_cost.preset_budgets("paper")
+    assert paper["FLOW_EPOCHS"] == 2000 and paper["PPO_EPISODES"] == 3000
+    assert grid_cost.preset_budgets("fast")["MAPPER_EPOCHS"] == 50
+    grid_cost.main([str(tmp_path / "fast"), "--scale-to", "paper"])
+    out = capsys.readouterr().out
+    assert "| Hopper | flow | 1 | 0.10 | 2.0 |" in out  # 360 s at 100 epochs -> 7200 s at 2000
+    assert "| Hopper | ppo | 1 | 0.10 | 0.2 |" in out  # 350 s at 1500 episodes -> 700 s at 3000
+    # 36 + 360 + 180 + 350 + 72 = 998 s; at paper budgets 36 + 7200 + 3600 + 700 + 144 = 11680 s
+    assert "| Hopper | **all** | 5 | **0.28** | **3.2** |" in out
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path):
+    root = grid(tmp_path)
+    (tmp_path / "empty").mkdir()
+    (root / "Hopper" / "models" / "flow-crl-low" / "config.yaml").write_text("just: text\n")
+    cases = (([str(tmp_path / "none")], "is not a folder"), ([str(tmp_path / "empty")], "holds no finished runs"),
+             ([str(root)], "is not a finished mood run"), ([str(root), "--scale-to", "slow"], "no preset"))
+    for args, says in cases:
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "grid_cost.py"), *args],
+                              capture_output=True, text=True)
+        assert proc.returncode == 2 and proc.stdout == "", args
+        assert len(proc.stderr.strip().splitlines()) == 1 and says in proc.stderr, proc.stderr
