@@ -2,10 +2,10 @@
 
 Each finished stage's run folder holds ``config.yaml`` (its budget) and ``result.json`` (its
 ``wall_s``); unfinished ones have no ``result.json`` and are left out. A run resumed with an older
-mood restarted its clock, so where ``metrics.csv``'s ``wall_s`` goes backwards the segments are
-added up. ``--scale-to paper`` also gives each stage's time at another preset's budgets (read from
-``examples/Makefile``): time is taken as linear in epochs for the model fits and in episodes for the
-policy runs, a lower bound for the policies, whose episodes lengthen as they improve.
+mood restarted its clock; its segments are added up (see :func:`wall_s`). ``--scale-to paper`` also
+gives each stage's time at another preset's budgets (read from ``examples/Makefile``): time is taken
+as linear in epochs for the model fits and in episodes for the policy runs, a lower bound for the
+policies, whose episodes lengthen as they improve.
 
     python scripts/grid_cost.py runs/fast --scale-to paper
 """
@@ -52,14 +52,30 @@ def stage_of(cfg: dict) -> tuple[str, int | None]:
     raise ValueError("not a collect, fit-flow, fit-mapper or train-policy run")
 
 
+RESUMED = re.compile(r"^\[\s*([\d.]+)s\] resumed after (?:epoch (\d+)|(\d+) episodes)$")
+
+
 def wall_s(run: Path) -> float:
-    """The run's time: ``result.json``'s ``wall_s`` plus any segment an older resume left out."""
+    """The run's time: ``result.json``'s ``wall_s`` plus any segment an older resume left out.
+
+    ``log.txt`` has a ``resumed after N`` line per resume. Before mood continued the clock, that
+    line's time was near 0 and the segment before it ended at the last ``metrics.csv`` row at or
+    below N, whose ``wall_s`` is then added.
+    """
     total = float(json.loads((run / "result.json").read_text())["wall_s"])
-    metrics = run / "metrics.csv"
-    if metrics.is_file():
-        with open(metrics, newline="") as f:
-            w = [float(r["wall_s"]) for r in csv.DictReader(f) if r.get("wall_s")]
-        total += sum(w[i - 1] for i in range(1, len(w)) if w[i] < w[i - 1])
+    log, metrics = run / "log.txt", run / "metrics.csv"
+    if not (log.is_file() and metrics.is_file()):
+        return total
+    with open(metrics, newline="") as f:
+        rows = [(float(r.get("epoch") or r.get("episodes")), float(r["wall_s"])) for r in csv.DictReader(f)]
+    for line in log.read_text().splitlines():
+        hit = RESUMED.match(line)
+        if hit is None:
+            continue
+        at, done = float(hit.group(1)), float(hit.group(2) or hit.group(3))
+        before = [w for progress, w in rows if progress <= done]
+        if before and at < before[-1]:  # a restarted clock
+            total += before[-1]
     return total
 
 

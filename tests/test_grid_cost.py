@@ -14,12 +14,14 @@ grid_cost = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(grid_cost)
 
 
-def run_folder(path, config, wall, metrics=None):
+def run_folder(path, config, wall, metrics=None, log=""):
     path.mkdir(parents=True)
     (path / "config.yaml").write_text(yaml.safe_dump(config))
     (path / "result.json").write_text(json.dumps({"wall_s": wall}))
-    if metrics is not None:
-        (path / "metrics.csv").write_text("wall_s,episodes\n" + "".join(f"{w},{i}\n" for i, w in enumerate(metrics)))
+    (path / "log.txt").write_text(log)
+    if metrics is not None:  # one row per 100 episodes
+        rows = "".join(f"{w},{100 * i}\n" for i, w in enumerate(metrics))
+        (path / "metrics.csv").write_text("wall_s,episodes\n" + rows)
 
 
 def grid(tmp_path):
@@ -27,9 +29,16 @@ def grid(tmp_path):
     run_folder(root / "Hopper" / "data", {"env": "Hopper-v5", "episodes": 3000, "exhaustive": False}, 36.0)
     run_folder(root / "Hopper" / "models" / "flow-crl-low", {"transforms": 5, "epochs": 100}, 360.0)
     run_folder(root / "Hopper" / "models" / "world-mopo-low", {"kind": "mopo", "epochs": 50}, 180.0)
-    # resumed by an older mood: its clock went from 200 back to 50, so the run took 200 + 150 s
-    run_folder(root / "Hopper" / "ppo-low" / "MOOD-CRL" / "seed0", {"algo": "ppo", "env": None, "episodes": 1500},
-               150.0, metrics=[100, 200, 50, 150])
+    ppo = {"algo": "ppo", "env": None, "episodes": 1500}
+    # resumed by an older mood after 100 episodes: its clock restarted at 0, so the run took 200 + 150 s
+    run_folder(root / "Hopper" / "ppo-low" / "MOOD-CRL" / "seed0", ppo, 150.0, metrics=[100, 200, 50, 150],
+               log="[      0.1s] resumed after 100 episodes\n")
+    # the same, where the restarted clock never fell below the kept row's: 100 + 400 s
+    run_folder(root / "Hopper" / "ppo-low" / "MOOD-CRL" / "seed2", ppo, 400.0, metrics=[100, 300, 400],
+               log="[      0.1s] resumed after 0 episodes\n")
+    # resumed by this mood: the clock continued, nothing to add
+    run_folder(root / "Hopper" / "ppo-medium" / "MOOD-CRL" / "seed0", ppo, 450.0, metrics=[100, 200, 450],
+               log="[    200.3s] resumed after 100 episodes\n")
     run_folder(root / "Hopper" / "online-ppo" / "seed0", {"algo": "ppo", "env": "Hopper-v5", "episodes": 1500}, 72.0)
     (root / "Hopper" / "ppo-low" / "MOOD-CRL" / "seed1").mkdir()  # unfinished: no result.json, not counted
     return root
@@ -38,16 +47,16 @@ def grid(tmp_path):
 def test_stages_are_summed_and_scaled_by_the_makefiles_budgets(tmp_path, capsys):
     table = grid_cost.cost(str(grid(tmp_path)))
     assert {k: [s for s, _ in v] for k, v in table["Hopper"].items()} == {
-        "collect": [36.0], "flow": [360.0], "mopo": [180.0], "ppo": [350.0], "online-ppo": [72.0]}
+        "collect": [36.0], "flow": [360.0], "mopo": [180.0], "ppo": [350.0, 500.0, 450.0], "online-ppo": [72.0]}
     paper = grid_cost.preset_budgets("paper")
     assert paper["FLOW_EPOCHS"] == 2000 and paper["PPO_EPISODES"] == 3000
     assert grid_cost.preset_budgets("fast")["MAPPER_EPOCHS"] == 50
     grid_cost.main([str(tmp_path / "fast"), "--scale-to", "paper"])
     out = capsys.readouterr().out
     assert "| Hopper | flow | 1 | 0.10 | 2.0 |" in out  # 360 s at 100 epochs -> 7200 s at 2000
-    assert "| Hopper | ppo | 1 | 0.10 | 0.2 |" in out  # 350 s at 1500 episodes -> 700 s at 3000
-    # 36 + 360 + 180 + 350 + 72 = 998 s; at paper budgets 36 + 7200 + 3600 + 700 + 144 = 11680 s
-    assert "| Hopper | **all** | 5 | **0.28** | **3.2** |" in out
+    assert "| Hopper | ppo | 3 | 0.36 | 0.7 |" in out  # 1300 s at 1500 episodes -> 2600 s at 3000
+    # 36 + 360 + 180 + 1300 + 72 = 1948 s; at paper budgets 36 + 7200 + 3600 + 2600 + 144 = 13580 s
+    assert "| Hopper | **all** | 7 | **0.54** | **3.8** |" in out
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path):

@@ -87,8 +87,10 @@ def test_resumed_clock_continues(tmp_path):
     (tmp_path / "r").mkdir()
     (tmp_path / "r" / "metrics.csv").write_text("wall_s,epoch\n400.5,1\n1000.0,2\n1500.0,3\n")
     run = RunDir(tmp_path / "r", {"epochs": 5}, resume_rows=2)  # the checkpoint had written rows 1 and 2
+    run.log("resumed after epoch 2")
     run.metric({"epoch": 3})
     run.finish({"done": True})
+    assert float((tmp_path / "r" / "log.txt").read_text().split("s]")[0].strip("[ ")) >= 1000.0
     assert wall_s(tmp_path / "r" / "metrics.csv")[:2] == [400.5, 1000.0]
     assert 1000.0 <= wall_s(tmp_path / "r" / "metrics.csv")[2] < 1100.0
     assert 1000.0 <= json.loads((tmp_path / "r" / "result.json").read_text())["wall_s"] < 1100.0
