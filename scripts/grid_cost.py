@@ -93,6 +93,8 @@ def cost(root: str) -> dict[str, dict[str, list[tuple[float, int | None]]]]:
         try:
             stage, budget = stage_of(yaml.safe_load(cfg_path.read_text()) or {})
             seconds = wall_s(run)
+        except yaml.YAMLError:
+            raise ValueError(f"{cfg_path} is not YAML: remove {run} or rerun its stage") from None
         except (ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"{run} is not a finished mood run ({exc}): remove it or rerun its stage") from None
         out[result.relative_to(base).parts[0]][stage].append((seconds, budget))

@@ -62,9 +62,13 @@ def test_stages_are_summed_and_scaled_by_the_makefiles_budgets(tmp_path, capsys)
 def test_bad_input_is_one_line_and_exit_2(tmp_path):
     root = grid(tmp_path)
     (tmp_path / "empty").mkdir()
+    broken = tmp_path / "broken"
+    run_folder(broken / "Hopper" / "data", {}, 1.0)
+    (broken / "Hopper" / "data" / "config.yaml").write_text("env: [unclosed\n")
     (root / "Hopper" / "models" / "flow-crl-low" / "config.yaml").write_text("just: text\n")
     cases = (([str(tmp_path / "none")], "is not a folder"), ([str(tmp_path / "empty")], "holds no finished runs"),
-             ([str(root)], "is not a finished mood run"), ([str(root), "--scale-to", "slow"], "no preset"))
+             ([str(root)], "is not a finished mood run"), ([str(root), "--scale-to", "slow"], "no preset"),
+             ([str(broken)], "is not YAML"))
     for args, says in cases:
         proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "grid_cost.py"), *args],
                               capture_output=True, text=True)
