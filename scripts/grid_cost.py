@@ -64,14 +64,12 @@ def wall_s(run: Path) -> float:
     """
     total = float(json.loads((run / "result.json").read_text())["wall_s"])
     log, metrics = run / "log.txt", run / "metrics.csv"
-    if not (log.is_file() and metrics.is_file()):
+    resumes = [m for m in map(RESUMED.match, log.read_text().splitlines()) if m] if log.is_file() else []
+    if not resumes or not metrics.is_file():  # most runs: read no metrics
         return total
     with open(metrics, newline="") as f:
         rows = [(float(r.get("epoch") or r.get("episodes")), float(r["wall_s"])) for r in csv.DictReader(f)]
-    for line in log.read_text().splitlines():
-        hit = RESUMED.match(line)
-        if hit is None:
-            continue
+    for hit in resumes:
         at, done = float(hit.group(1)), float(hit.group(2) or hit.group(3))
         before = [w for progress, w in rows if progress <= done]
         if before and at < before[-1]:  # a restarted clock
@@ -117,17 +115,19 @@ def main(argv: list[str] | None = None) -> None:
     head = "| env | stage | runs | single-thread h |" + (f" at {args.scale_to} budgets, h |" if target else "")
     print(head)
     print("|---" * (head.count("|") - 1) + "|")
-    for env, stages in table.items():
-        totals = [0.0, 0.0]
-        for stage, runs in sorted(stages.items()):
-            hours = sum(s for s, _ in runs) / 3600
-            scaled = sum(s * (target[BUDGET_VARS[stage]] / b if b else 1.0) for s, b in runs) / 3600 if target else 0.0
-            totals[0] += hours
-            totals[1] += scaled
-            print(f"| {env} | {stage} | {len(runs)} | {hours:.2f} |" + (f" {scaled:.1f} |" if target else ""))
-        print(f"| {env} | **all** | {sum(map(len, stages.values()))} | **{totals[0]:.2f}** |"
-              + (f" **{totals[1]:.1f}** |" if target else ""))
 
+    def row(env: str, stage: str, runs: int, measured: float, scaled: float, bold: str = "") -> str:
+        cells = f"| {env} | {stage} | {runs} | {bold}{measured / 3600:.2f}{bold} |"
+        return cells + (f" {bold}{scaled / 3600:.1f}{bold} |" if target else "")
+
+    for env, stages in table.items():
+        total = [0, 0.0, 0.0]  # runs, measured s, scaled s
+        for stage, runs in sorted(stages.items()):
+            measured = sum(s for s, _ in runs)
+            scaled = sum(s * target[BUDGET_VARS[stage]] / b if b else s for s, b in runs) if target else 0.0
+            print(row(env, stage, len(runs), measured, scaled))
+            total = [total[0] + len(runs), total[1] + measured, total[2] + scaled]
+        print(row(env, "**all**", total[0], total[1], total[2], bold="**"))
 
 if __name__ == "__main__":
     main()
