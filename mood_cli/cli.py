@@ -235,7 +235,8 @@ def report(
     data: Annotated[Path | None, typer.Option(help="Training data set, for the top-10% line.")] = None,
     random_episodes: Annotated[int, typer.Option(help="Episodes for the random-policy row (0: skip).")] = 20,
     grid: Annotated[Path | None, typer.Option(help="Instead of RUNS: an experiment folder of "
-                                                   "examples/Makefile; draws the paper's figure and table.")] = None,
+                                                   "examples/Makefile; draws the paper's figure and table, "
+                                                   "and lists every counted run in runs.csv.")] = None,
 ) -> None:
     """Aggregate runs into a results table (Markdown, CSV) and learning curves (PNG)."""
     from .reporting import ReportConfig, run_grid_report, run_report
@@ -245,7 +246,8 @@ def report(
         res = _run(lambda: run_report(ReportConfig([str(r) for r in runs or []], str(output),
                                                    str(data) if data else None, random_episodes)))
     typer.echo(res.table_markdown)
-    typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
+    per_run = f", {res.runs_path} (one row per run)" if res.runs_path else ""
+    typer.echo(f"wrote {res.table_path}, {res.csv_path}{per_run} and {res.plot_path}")
 
 
 @app.command("grid-errors")

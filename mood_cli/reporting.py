@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,7 @@ class ReportResult:
     csv_path: Path
     plot_path: Path
     rows: list[dict]
+    runs_path: Path | None = None  # the grid report's one row per counted run (runs.csv)
 
 
 def mean_se(xs: list[float]) -> tuple[float, float]:
@@ -107,10 +109,7 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "learning_curve.png"
     with atomic_write(table_path) as tmp:
         tmp.write_text(md.getvalue())
-    with atomic_write(csv_path) as tmp, open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["method", "return", "se", "seeds", "episodes"])
-        w.writeheader()
-        w.writerows(rows)
+    _write_csv(csv_path, rows)
     _plot(groups, top, env_id, plot_path, rows[0]["return"] if cfg.random_episodes > 0 else None)
     return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows)
 
@@ -193,6 +192,7 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     cells: dict[tuple[str, str, str], list[dict]] = {}
     budgets: dict[str, set[int]] = {}  # algorithm -> training episodes at the counted runs' final points
     unfinished: list[str] = []
+    per_run: list[dict] = []
     for cfg_path in sorted(root_path.rglob("config.yaml")):
         cfg = yaml.safe_load(cfg_path.read_text()) or {}
         if "method" not in cfg or not (cfg_path.parent / "metrics.csv").is_file():
@@ -203,6 +203,10 @@ def run_grid_report(root: str, output: str) -> ReportResult:
         run = read_run(cfg_path.parent)
         env = str(run["env"]).split("-v")[0]
         budgets.setdefault(str(run["algo"]), set()).add(run["curve"][-1][0])
+        wall = _result(cfg_path.parent).get("wall_s", "")
+        per_run.append({"env": env, "setting": cfg.get("setting", ""), "method": run["method"], "seed": run["seed"],
+                        "return": run["curve"][-1][1], "episodes": run["curve"][-1][0], "wall_s": wall,
+                        "folder": cfg_path.parent.relative_to(root_path).as_posix()})
         for setting in _columns(cfg):
             cells.setdefault((env, setting, run["method"]), []).append(run)
     if not cells and unfinished:
@@ -246,14 +250,31 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "figure.png"
+    runs_path = out / "runs.csv"
     with atomic_write(table_path) as tmp:
         tmp.write_text(md.getvalue())
-    with atomic_write(csv_path) as tmp, open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["env", "setting", "method", "return", "se", "seeds", "episodes", "paper"])
+    _write_csv(csv_path, rows)
+    per_run.sort(key=lambda r: ([*PAPER_ENVS, r["env"]].index(r["env"]), r["setting"], r["method"], r["seed"]))
+    _write_csv(runs_path, per_run)
+    _grid_figure(cells, tops, envs, plot_path)
+    return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows, runs_path)
+
+
+def _result(folder: Path) -> dict:
+    try:
+        res = json.loads((folder / "result.json").read_text())
+    except (ValueError, UnicodeDecodeError) as e:
+        raise MoodError(f"{folder / 'result.json'} is not valid JSON ({e}): delete it and rerun that stage "
+                        "with --resume") from None
+    return res if isinstance(res, dict) else {}
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    """``rows`` (dicts with the same keys, in order) as a CSV file, written atomically."""
+    with atomic_write(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    _grid_figure(cells, tops, envs, plot_path)
-    return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows)
 
 
 PAPER_ENVS = ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")

@@ -1,5 +1,6 @@
 """Every world kind behind the one interface, as a gymnasium env, and every algorithm in every world."""
 
+import csv
 import math
 
 import gymnasium as gym
@@ -12,6 +13,7 @@ import mood_cli  # noqa: F401  (registers mood/World-v0)
 from mood_cli.agents.optidice import soft_chi2_conjugate
 from mood_cli.agents.ppo import gae
 from mood_cli.artifacts import load_checkpoint
+from mood_cli.errors import MoodError
 from mood_cli.rollouts import rollout
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
@@ -151,6 +153,18 @@ def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
     assert "[paper 760]" in res.table_markdown and res.plot_path.read_bytes()[:4] == b"\x89PNG"
     budget = {r["method"]: r["episodes"] for r in res.rows}  # the table states each algorithm's budget
     assert f"at the final point: optidice {budget['OptiDICE']}, ppo {budget['MOOD-CRL']}" in res.table_markdown
+    # runs.csv: one row per counted run (Online once, though it fills two cells), its final return and time
+    with open(res.runs_path, newline="") as f:
+        per_run = list(csv.DictReader(f))
+    assert [(r["setting"], r["method"], r["folder"]) for r in per_run] == [
+        ("online-ppo", "Online", "b/online"), ("optidice-low", "OptiDICE", "c/optidice"),
+        ("ppo-low", "MOOD-CRL", "a/crl")]
+    online = next(r for r in res.rows if r["method"] == "Online")
+    assert float(per_run[0]["return"]) == online["return"] and float(per_run[0]["wall_s"]) > 0
+    (root / "b" / "online" / "result.json").write_text("{not json")
+    with pytest.raises(MoodError, match="online/result.json is not valid JSON"):
+        run_grid_report(str(root), str(tmp_path / "report"))
+    (root / "b" / "online" / "result.json").write_text("{}")
     # a run without result.json (still running, or killed) is listed, not counted: its last point is not final
     (root / "c" / "optidice" / "result.json").unlink()
     res = run_grid_report(str(root), str(tmp_path / "report"))
