@@ -197,6 +197,9 @@ def train_policy(
     alpha: Annotated[float | None, typer.Option(help="OptiDICE's divergence weight (default 0.1).")] = None,
     setting: Annotated[str | None, typer.Option(help="A label recorded in config.yaml for `mood report --grid`, "
                                                      "e.g. ppo-low, online-ppo, optidice-low.")] = None,
+    ood_bootstrap: Annotated[bool | None, typer.Option(
+        "--ood-bootstrap/--ood-terminal", help="PPO in a model: at an OOD truncation (log p < c) bootstrap from "
+        "the value of the rejected next state (default), or end the return there as a termination does.")] = None,
     device: Device = "cpu",
     quiet: Quiet = False,
     resume: Resume = False,
@@ -206,7 +209,7 @@ def train_policy(
     res = _run(lambda: run_train_policy(TrainPolicyConfig(
         str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
         batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume,
-        setting)))
+        setting, ood_bootstrap)))
     console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:.1f} "
                   f"+- {res.final_real_se:.1f} (best {res.best_real_return:.1f})")
 

@@ -24,8 +24,11 @@ _IGNORED = {"quiet", "resume", "device", "checkpoint_every"}
 
 
 def resume_key(config: dict[str, Any]) -> dict[str, Any]:
-    """The part of a config that must match for a resume (not the verbosity or the device)."""
-    return {k: str(v) for k, v in config.items() if k not in _IGNORED}
+    """The part of a config that must match for a resume (not the verbosity or the device).
+
+    Options left unset (None: the stage's default) are left out, so a resume file written
+    before an option existed still matches a command that does not use it."""
+    return {k: str(v) for k, v in config.items() if k not in _IGNORED and v is not None}
 
 
 def save_resume(run_dir: Path, config: dict[str, Any], state: dict[str, Any]) -> None:
@@ -42,7 +45,8 @@ def load_resume(run_dir: Path, config: dict[str, Any]) -> dict[str, Any] | None:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:  # noqa: BLE001
         raise MoodError(f"{path} is damaged: delete it and rerun without --resume") from None
-    if blob.get("key") != resume_key(config):
+    saved = {k: v for k, v in (blob.get("key") or {}).items() if v != "None"}  # older files kept unset ones
+    if saved != resume_key(config):
         raise MoodError(f"{path} was written by a run with other options: rerun with the same options, "
                         "or without --resume to start over")
     return blob

@@ -113,6 +113,40 @@ def test_gae_bootstraps_on_truncation_but_not_on_termination():
     assert adv[0, 0] == (1 + 0.5 * 10) + 0.5 * adv[1, 0]
 
 
+def _ppo_after_one_update(batch, **cfg):
+    from mood_cli.agents.ppo import PPO, PPOConfig
+    from mood_cli.policies import GaussianPolicy
+
+    torch.manual_seed(0)
+    agent = PPO(GaussianPolicy(3, 1, [-1.0], [1.0]), PPOConfig(**cfg))
+    agent.update(batch)
+    return torch.cat([p.detach().flatten() for p in agent.critic.parameters()])
+
+
+def test_ppo_ood_terminal_treats_an_ood_truncation_as_a_termination():
+    from mood_cli.rollouts import EpisodeBatch
+
+    g = torch.Generator().manual_seed(0)
+    T, N = 6, 4
+    ood = torch.zeros(T, N, dtype=torch.bool)
+    ood[5, 0] = ood[3, 1] = True  # two episodes cut by log p < c
+    mask = torch.ones(T, N, dtype=torch.bool)
+    mask[4:, 1] = False
+    terminated = torch.zeros(T, N, dtype=torch.bool)
+    terminated[5, 2] = True
+
+    def batch(term):
+        return EpisodeBatch(torch.randn(T, N, 3, generator=g), torch.randn(T, N, 1, generator=g),
+                            torch.zeros(T, N, 1), torch.ones(T, N), torch.randn(T, N, 3, generator=g), term,
+                            ood, ood, mask)
+
+    b = batch(terminated)
+    as_terminal = _ppo_after_one_update(b, ood_bootstrap=False)
+    relabelled = EpisodeBatch(**{**vars(b), "terminated": terminated | ood})
+    assert torch.equal(as_terminal, _ppo_after_one_update(relabelled))  # the same update as a termination there
+    assert not torch.equal(as_terminal, _ppo_after_one_update(b))  # and not the bootstrapping default's
+
+
 def test_soft_chi2_conjugate_is_smooth_at_zero():
     y = torch.tensor([-1e-4, 0.0, 1e-4])
     f = soft_chi2_conjugate(y)

@@ -108,6 +108,24 @@ def test_resume_with_other_options_is_refused(ip_data, tmp_path):
     assert proc.returncode == 2 and "other options" in proc.stderr
 
 
+def test_resume_file_from_before_an_option_existed_still_matches(tmp_path):
+    """Older resume files stored unset options as "None" and lack options added since (left unset)."""
+    from dataclasses import asdict
+
+    import pytest
+
+    from mood_cli.errors import MoodError
+    from mood_cli.resume import RESUME_FILE, load_resume
+    from mood_cli.stages.train_policy import TrainPolicyConfig
+
+    cfg = asdict(TrainPolicyConfig(str(tmp_path / "p.pt"), env="InvertedPendulum-v5", algo="ppo"))
+    old_key = {k: str(v) for k, v in cfg.items() if k not in ("quiet", "resume", "device", "ood_bootstrap")}
+    torch.save({"format": "mood", "kind": "resume", "key": old_key, "done": 7}, tmp_path / RESUME_FILE)
+    assert load_resume(tmp_path, cfg)["done"] == 7
+    with pytest.raises(MoodError, match="other options"):  # setting the new option is a different run
+        load_resume(tmp_path, {**cfg, "ood_bootstrap": False})
+
+
 def test_same_seed_same_data_and_metrics(tmp_path):
     for name in ("a", "b"):
         run_collect(CollectConfig(env="InvertedPendulum-v5", episodes=40, output=str(tmp_path / f"{name}.h5"),

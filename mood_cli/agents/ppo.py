@@ -3,7 +3,9 @@ r"""PPO (Schulman et al. 2017) on batches of whole episodes, readable top to bot
 Per update: roll out ``batch_episodes`` episodes, compute GAE(gamma, lambda) advantages
 with :math:`\delta_t = r_t + \gamma (1 - \text{term}_t) V(s_{t+1}) - V(s_t)`, so a
 truncated episode (time limit or the model's OOD truncation) bootstraps from the value of
-its last state while a terminated one does not. Then ``epochs`` passes of minibatch SGD on
+its last state while a terminated one does not. With ``ood_bootstrap=False`` an OOD
+truncation counts as a termination instead (no value after a prediction the flow rejects,
+as REINFORCE's Monte-Carlo return has none). Then ``epochs`` passes of minibatch SGD on
 
 .. math:: L = -\min(\rho A, \text{clip}(\rho, 1 - \epsilon, 1 + \epsilon) A) + (V - \hat R)^2
 
@@ -37,6 +39,7 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     hidden: tuple[int, ...] = (64, 64)
     batch_episodes: int = 10
+    ood_bootstrap: bool = True  # False: an OOD truncation ends the return like a termination
 
 
 def gae(rewards: Tensor, values: Tensor, next_values: Tensor, terminated: Tensor, mask: Tensor,
@@ -73,7 +76,8 @@ class PPO:
         self.policy.norm.update(batch.episode_major(batch.obs))
         with torch.no_grad():
             values, next_values = self.value(batch.obs), self.value(batch.next_obs)
-            adv = gae(batch.rewards, values, next_values, batch.terminated, batch.mask, cfg.gamma, cfg.gae_lambda)
+            ends = batch.terminated if cfg.ood_bootstrap else batch.terminated | batch.ood
+            adv = gae(batch.rewards, values, next_values, ends, batch.mask, cfg.gamma, cfg.gae_lambda)
             returns = adv + values
             obs, raw = batch.obs[batch.mask], batch.raw_actions[batch.mask]
             old_logp = self.policy.log_prob(obs, raw)

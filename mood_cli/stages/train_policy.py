@@ -56,6 +56,7 @@ class TrainPolicyConfig:
     quiet: bool = False
     resume: bool = False
     setting: str | None = None
+    ood_bootstrap: bool | None = None  # PPO: bootstrap at an OOD truncation (None: PPO's default, True)
 
 
 @dataclass
@@ -133,7 +134,8 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     blob = load_checkpoint(cfg.world, "world") if cfg.world else None
-    overrides = {"lr": cfg.lr, "batch_episodes": cfg.batch_episodes, "alpha": cfg.alpha}
+    overrides = {"lr": cfg.lr, "batch_episodes": cfg.batch_episodes, "alpha": cfg.alpha,
+                 "ood_bootstrap": cfg.ood_bootstrap}
     threshold = None
     if cfg.algo == "optidice":
         data = load_dataset(cfg.data)
