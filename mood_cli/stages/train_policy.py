@@ -88,6 +88,9 @@ def _check(cfg: TrainPolicyConfig) -> None:
     elif (cfg.world is None) == (cfg.env is None) or cfg.data:
         raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
                         "--data is for --algo optidice")
+    if cfg.ood_bootstrap is not None and cfg.algo != "ppo":
+        raise MoodError("--ood-bootstrap/--ood-terminal are PPO's: REINFORCE's Monte-Carlo return never bootstraps "
+                        "and OptiDICE has no model; drop the flag or use --algo ppo")
     if cfg.episodes < 1 or cfg.eval_every < 1 or cfg.eval_episodes < 1 or (cfg.batch_episodes or 1) < 1:
         raise MoodError("--episodes, --eval-every, --eval-episodes and --batch-episodes must be at least 1")
 
