@@ -11,6 +11,7 @@ loaded with ``torch.load(weights_only=True)``: a crafted file cannot run code.
 from __future__ import annotations
 
 import contextlib
+import csv
 import hashlib
 import json
 import os
@@ -28,6 +29,7 @@ from .errors import MoodError
 __all__ = [
     "FORMAT",
     "atomic_write",
+    "write_csv",
     "sha256_file",
     "versions",
     "provenance",
@@ -56,6 +58,14 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+
+
+def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
+    """``rows`` (dicts with the same keys, in order) as a CSV file with a header, written atomically."""
+    with atomic_write(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
 
 
 def sha256_file(path: str | Path) -> str:

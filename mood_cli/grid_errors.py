@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .artifacts import atomic_write, load_checkpoint
+from .artifacts import atomic_write, load_checkpoint, write_csv
 from .datasets import TransitionData, load_dataset
 from .errors import MoodError
 from .grid import GRID_ID, MOVES, OBSTACLES, SIZE, free_cells, move_of, state_index
@@ -207,10 +207,7 @@ def run_grid_errors(cfg: GridErrorsConfig) -> GridErrorsResult:
                                      "grid_errors.png")]
     with atomic_write(paths[0]) as tmp:
         tmp.write_text(md.getvalue())
-    with atomic_write(paths[1]) as tmp, open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(paths[1], rows)
     truth = state_index(data.next_observations)
     with atomic_write(paths[2]) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)

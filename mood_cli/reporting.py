@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-from .artifacts import atomic_write
+from .artifacts import atomic_write, write_csv
 from .errors import MoodError
 
 __all__ = ["ReportConfig", "ReportResult", "run_report", "run_grid_report", "read_run", "finished", "mean_se", "PAPER"]
@@ -109,7 +109,7 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "learning_curve.png"
     with atomic_write(table_path) as tmp:
         tmp.write_text(md.getvalue())
-    _write_csv(csv_path, rows)
+    write_csv(csv_path, rows)
     _plot(groups, top, env_id, plot_path, rows[0]["return"] if cfg.random_episodes > 0 else None)
     return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows)
 
@@ -203,12 +203,14 @@ def run_grid_report(root: str, output: str) -> ReportResult:
         run = read_run(cfg_path.parent)
         env = str(run["env"]).split("-v")[0]
         budgets.setdefault(str(run["algo"]), set()).add(run["curve"][-1][0])
-        wall = _result(cfg_path.parent).get("wall_s", "")
-        per_run.append({"env": env, "setting": cfg.get("setting", ""), "method": run["method"], "seed": run["seed"],
-                        "return": run["curve"][-1][1], "episodes": run["curve"][-1][0], "wall_s": wall,
-                        "folder": cfg_path.parent.relative_to(root_path).as_posix()})
-        for setting in _columns(cfg):
+        columns = _columns(cfg)
+        for setting in columns:
             cells.setdefault((env, setting, run["method"]), []).append(run)
+        if columns:
+            per_run.append({"env": env, "setting": cfg["setting"], "method": run["method"], "seed": run["seed"],
+                            "return": run["curve"][-1][1], "episodes": run["curve"][-1][0],
+                            "wall_s": _result(cfg_path.parent).get("wall_s", ""),
+                            "folder": cfg_path.parent.relative_to(root_path).as_posix()})
     if not cells and unfinished:
         raise MoodError(f"none of the {len(unfinished)} train-policy runs under {root} has finished (no result.json): "
                         "let them finish, or rerun examples/Makefile, which resumes them")
@@ -253,9 +255,9 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     runs_path = out / "runs.csv"
     with atomic_write(table_path) as tmp:
         tmp.write_text(md.getvalue())
-    _write_csv(csv_path, rows)
+    write_csv(csv_path, rows)
     per_run.sort(key=lambda r: ([*PAPER_ENVS, r["env"]].index(r["env"]), r["setting"], r["method"], r["seed"]))
-    _write_csv(runs_path, per_run)
+    write_csv(runs_path, per_run)
     _grid_figure(cells, tops, envs, plot_path)
     return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows, runs_path)
 
@@ -267,14 +269,6 @@ def _result(folder: Path) -> dict:
         raise MoodError(f"{folder / 'result.json'} is not valid JSON ({e}): delete it and rerun that stage "
                         "with --resume") from None
     return res if isinstance(res, dict) else {}
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    """``rows`` (dicts with the same keys, in order) as a CSV file, written atomically."""
-    with atomic_write(path) as tmp, open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
 
 
 PAPER_ENVS = ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")

@@ -129,5 +129,6 @@ def main(argv: list[str] | None = None) -> None:
             total = [total[0] + len(runs), total[1] + measured, total[2] + scaled]
         print(row(env, "**all**", total[0], total[1], total[2], bold="**"))
 
+
 if __name__ == "__main__":
     main()
