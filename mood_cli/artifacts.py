@@ -45,7 +45,9 @@ FORMAT = "mood"
 def atomic_write(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it onto ``path`` on success.
 
-    On any exception the temporary file is removed and the target is untouched.
+    On any exception the temporary file is removed and the target is untouched. The file
+    gets the permissions a plain ``open(path, "w")`` would give (0o666 less the umask),
+    not the owner-only 0o600 of the temporary file, so shared data sets stay readable.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -54,10 +56,18 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:

@@ -37,6 +37,21 @@ def test_round_trip_is_exact(ip_data, tmp_path):
     assert e.attrs["env_id"] == d.attrs["env_id"]
 
 
+def test_written_files_follow_the_umask_not_the_temporary_files_0600(ip_data, tmp_path):
+    import os
+    d = load_dataset(ip_data)
+    old = os.umask(0o022)
+    try:
+        save_dataset(d, tmp_path / "shared.h5")
+        os.umask(0o077)
+        save_dataset(d, tmp_path / "private.h5")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "shared.h5").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "private.h5").stat().st_mode & 0o777 == 0o600
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
 def test_d4rl_file_without_episode_columns(tmp_path):
     p = tmp_path / "d4rl.h5"
     n = 10
