@@ -79,11 +79,20 @@ def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
 
 
 def sha256_file(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes (the identity later stages check)."""
+    """Hex SHA-256 of a file's bytes (the identity later stages check).
+
+    A folder (a Minari data set) hashes as the sequence of its files' relative paths and
+    bytes, in sorted order, so any change to any file in it changes the hash.
+    """
+    path = Path(path)
     h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for file in files:
+        if path.is_dir():
+            h.update(file.relative_to(path).as_posix().encode() + b"\0")
+        with open(file, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
     return h.hexdigest()
 
 
@@ -123,6 +132,8 @@ def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> Path:
     if path.is_dir():
         raise MoodError(f"output {path} is a folder: pass a file path with -o")
     for p in inputs:
+        if Path(p).is_dir() and path.resolve().is_relative_to(Path(p).resolve()):
+            raise MoodError(f"output {path} is inside the input folder {p}: choose another -o path")
         if Path(p).exists() and path.exists() and path.resolve() == Path(p).resolve():
             raise MoodError(f"output {path} is also an input: choose another -o path")
     return path

@@ -88,7 +88,8 @@ def collect(
 
 @app.command()
 def split(
-    data: Annotated[Path, typer.Argument(help="Data set written by `mood collect`.")],
+    data: Annotated[Path, typer.Argument(help="Data set: an HDF5 file from `mood collect` or D4RL, "
+                                              "or a Minari data set folder.")],
     output: Output,
     quality: Annotated[str | None, typer.Option(help="low: episodes [0, 2000); medium: [2000, 3000) "
                                                      "subsampled to the size of low.")] = None,
@@ -108,7 +109,7 @@ def split(
 
 @app.command("fit-flow")
 def fit_flow(
-    data: Annotated[Path, typer.Argument(help="Training data set (HDF5).")],
+    data: Annotated[Path, typer.Argument(help="Training data set: an HDF5 file or a Minari data set folder.")],
     output: Output = Path("flow.pt"),
     graph: Annotated[Path | None, typer.Option(help="Causal graph YAML (graphs/*.yaml).")] = None,
     no_graph: Annotated[bool, typer.Option("--no-graph", help="Fit a plain MAF without the causal mask "

@@ -15,6 +15,12 @@ D4RL layout, one row per environment step::
 
 File attributes hold the env id, the seed, the versions and a JSON provenance record.
 D4RL files without ``episode_index`` are accepted: episodes are cut on ``terminals | timeouts``.
+
+A Minari data set folder (``DATASET/`` or ``DATASET/data/`` holding ``main_data.hdf5`` and
+``metadata.json``) is read as well: episode ``i``'s group holds ``observations`` with
+``T + 1`` rows, so ``s_t = observations[t]`` and ``s_{t+1} = observations[t + 1]``, and its
+``terminations`` / ``truncations`` become ``terminals`` / ``timeouts``; the env id comes from
+the metadata's ``env_spec``. Only h5py is needed, not the ``minari`` package.
 """
 
 from __future__ import annotations
@@ -111,7 +117,7 @@ def save_dataset(data: TransitionData, path: str | Path) -> Path:
     return Path(path)
 
 
-def _read(f: h5py.File, key: str, path: Path) -> np.ndarray:
+def _read(f: h5py.Group, key: str, path: Path) -> np.ndarray:
     node = f[key]
     if not isinstance(node, h5py.Dataset):
         raise MoodError(f"{path}: '{key}' is a group, not an array: the file is not a transition data set")
@@ -123,18 +129,25 @@ def _read(f: h5py.File, key: str, path: Path) -> np.ndarray:
 
 
 def load_dataset(path: str | Path) -> TransitionData:
-    """Read and validate a data set; every problem becomes one :class:`MoodError` line."""
+    """Read and validate a data set; every problem becomes one :class:`MoodError` line.
+
+    ``path`` is an HDF5 file (mood's or D4RL's layout) or a Minari data set folder.
+    """
     path = Path(path)
-    if not path.is_file():
-        raise MoodError(f"data set {path} does not exist: pass an HDF5 file written by `mood collect` "
-                        "or a D4RL-style file")
+    file = _minari_file(path) if path.is_dir() else path
+    if not file.is_file():
+        raise MoodError(f"data set {path} does not exist: pass an HDF5 file written by `mood collect`, "
+                        "a D4RL-style file or a Minari data set folder")
     try:
-        f = h5py.File(path, "r")
+        f = h5py.File(file, "r")
     except OSError:
-        raise MoodError(f"{path} is not a readable HDF5 file (corrupt or truncated): "
+        raise MoodError(f"{file} is not a readable HDF5 file (corrupt or truncated): "
                         "re-create it with `mood collect` or `mood split`") from None
     try:
         with f:
+            if "observations" not in f and any(k.startswith("episode_") for k in f):
+                arrays, attrs = _read_minari(f, file)
+                return _validate(arrays, attrs, path)
             missing = [k for k in ("observations", "actions", "rewards", "terminals") if k not in f]
             if missing:
                 raise MoodError(f"{path} lacks the key(s) {', '.join(missing)}: a data set needs the D4RL "
@@ -151,6 +164,56 @@ def load_dataset(path: str | Path) -> TransitionData:
         raise MoodError(f"{path} could not be read ({type(exc).__name__}): the file is damaged; "
                         "re-create it with `mood collect`") from None
     return _validate(arrays, attrs, path)
+
+
+def _minari_file(folder: Path) -> Path:
+    """``main_data.hdf5`` of a Minari data set folder (given as the folder or its ``data/``)."""
+    for d in (folder, folder / "data"):
+        if (d / "main_data.hdf5").is_file():
+            return d / "main_data.hdf5"
+    raise MoodError(f"{folder} is a folder without main_data.hdf5 (in it or in data/): pass an HDF5 file "
+                    "or a Minari data set folder")
+
+
+def _read_minari(f: h5py.File, file: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Flatten a Minari file's ``episode_i`` groups into the step-aligned columns."""
+    names = sorted((k for k in f if k.startswith("episode_")), key=lambda k: int(k.split("_")[1]))
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in (*KEYS, "episode_index")}
+    for i, name in enumerate(names):
+        g = f[name]
+        for k in ("observations", "actions", "rewards", "terminations", "truncations"):
+            if k not in g:
+                raise MoodError(f"{file}: {name} lacks '{k}': the file is not a Minari data set")
+            if not isinstance(g[k], h5py.Dataset):
+                raise MoodError(f"{file}: {name}/{k} is a group (a Dict or Tuple space): mood needs flat Box "
+                                "observations and actions; flatten them before loading")
+        obs, act = _read(g, "observations", file), _read(g, "actions", file)
+        rew = _read(g, "rewards", file).reshape(-1)
+        if obs.ndim != 2 or act.ndim != 2 or obs.shape[0] != act.shape[0] + 1 or rew.shape[0] != act.shape[0]:
+            raise MoodError(f"{file}: {name} has {obs.shape[0]} observations, {len(act)} actions and {len(rew)} "
+                            "rewards: a Minari episode of T steps holds T + 1 observations")
+        cols["observations"].append(obs[:-1])
+        cols["next_observations"].append(obs[1:])
+        cols["actions"].append(act)
+        cols["rewards"].append(rew)
+        cols["terminals"].append(_read(g, "terminations", file).reshape(-1).astype(bool))
+        cols["timeouts"].append(_read(g, "truncations", file).reshape(-1).astype(bool))
+        cols["episode_index"].append(np.full(len(act), i, dtype=np.int64))
+    arrays = {k: np.concatenate(v) for k, v in cols.items()}
+    attrs: dict[str, Any] = {"source": "minari"}
+    meta_path = file.parent / "metadata.json"
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+            spec = meta.get("env_spec")
+            spec = json.loads(spec) if isinstance(spec, str) else spec
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise MoodError(f"{meta_path} is not valid JSON: restore it from the data set's source") from None
+        if isinstance(spec, dict) and isinstance(spec.get("id"), str):
+            attrs["env_id"] = spec["id"]
+        if isinstance(meta.get("dataset_id"), str):
+            attrs["dataset_id"] = meta["dataset_id"]
+    return arrays, attrs
 
 
 def _validate(a: dict[str, np.ndarray], attrs: dict[str, Any], path: Path) -> TransitionData:
