@@ -38,6 +38,8 @@ class EnvSpec:
     action: tuple[str, ...]
     termination: tuple[dict[str, Any], ...] = field(default_factory=tuple)
     max_steps: int = 1000
+    #: D4RL's reference returns (random, expert) of the -v2 env, for the normalised score
+    d4rl_reference: tuple[float, float] | None = None
 
 
 def _joints(prefix: str, names: tuple[str, ...]) -> tuple[str, ...]:
@@ -62,16 +64,19 @@ ENV_SPECS: dict[str, EnvSpec] = {
             {"dims": [1], "low": -0.2, "high": 0.2},
             {"dims": list(range(1, 11)), "low": -100.0, "high": 100.0},
         ),
+        d4rl_reference=(-20.272305, 3234.3),
     ),
     "Walker2d-v5": EnvSpec(
         state=("z", "pitch", *_WALKER_J, "vx", "vz", "vpitch", *_joints("v", _WALKER_J)),
         action=_joints("a_", _WALKER_J),
         termination=({"dims": [0], "low": 0.8, "high": 2.0}, {"dims": [1], "low": -1.0, "high": 1.0}),
+        d4rl_reference=(1.629008, 4592.3),
     ),
     "HalfCheetah-v5": EnvSpec(
         state=("z", "pitch", *_CHEETAH_J, "vx", "vz", "vpitch", *_joints("v", _CHEETAH_J)),
         action=_joints("a_", _CHEETAH_J),
         termination=(),
+        d4rl_reference=(-280.178953, 12135.0),
     ),
     grid.GRID_ID: EnvSpec(state=grid.STATE_NAMES, action=grid.ACTION_NAMES, termination=grid.TERMINATION,
                           max_steps=grid.MAX_STEPS),  # terminated at the goal: cell > 223.5

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .environments import RealEnv
+from .environments import RealEnv, env_spec
 from .rollouts import Policy, rollout
 
-__all__ = ["EvalResult", "evaluate_policy", "EVAL_SEED"]
+__all__ = ["EvalResult", "evaluate_policy", "d4rl_score", "EVAL_SEED"]
 
 EVAL_SEED = 10_000_019  # evaluation episodes never share reset seeds with training episodes
 
@@ -23,6 +23,24 @@ class EvalResult:
     def as_dict(self) -> dict:
         return {"mean": self.mean, "se": self.se, "episodes": len(self.returns),
                 "returns": self.returns, "lengths": self.lengths}
+
+
+def d4rl_score(env_id: str, mean: float, se: float = 0.0) -> tuple[float, float] | None:
+    """D4RL's normalised score of a mean return and its standard error::
+
+        score = 100 (R - R_random) / (R_expert - R_random),   se_score = 100 se / (R_expert - R_random)
+
+    ``None`` for an env D4RL has no reference returns for (InvertedPendulum, the grid). The
+    references are D4RL's for the -v2 envs, by which offline-RL papers normalise v5 returns too.
+
+    >>> d4rl_score("Hopper-v5", 3234.3)
+    (100.0, 0.0)
+    """
+    ref = env_spec(env_id).d4rl_reference
+    if ref is None:
+        return None
+    low, high = ref
+    return 100.0 * (mean - low) / (high - low), 100.0 * se / (high - low)
 
 
 def evaluate_policy(env: RealEnv, policy: Policy, episodes: int, seed: int = 0,

@@ -16,6 +16,7 @@ from mood_cli.cli import app
 from mood_cli.datasets import TransitionData, load_dataset, save_dataset
 from mood_cli.environments import RealEnv, env_facts, env_spec, make_env, terminated_by
 from mood_cli.errors import MoodError
+from mood_cli.evaluation import d4rl_score
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.split import SplitConfig, run_split
 
@@ -168,6 +169,19 @@ def cli(*args):
     return res
 
 
+def test_d4rl_normalised_score(tmp_path):
+    assert d4rl_score("Hopper-v5", 3234.3) == pytest.approx((100.0, 0.0))
+    assert d4rl_score("Walker2d-v5", 1.629008, 45.906) == pytest.approx((0.0, 1.0), abs=1e-4)
+    assert d4rl_score("HalfCheetah-v5", -280.178953)[0] == pytest.approx(0.0)
+    assert d4rl_score("InvertedPendulum-v5", 1000.0) is None
+    out = cli("evaluate", "--random", "--env", "Hopper-v5", "--episodes", 2, "--json", tmp_path / "e.json").output
+    ev = json.loads((tmp_path / "e.json").read_text())
+    assert ev["d4rl_score"] == pytest.approx(100 * (ev["mean"] + 20.272305) / 3254.572305)
+    assert ev["d4rl_score_se"] == pytest.approx(100 * ev["se"] / 3254.572305)
+    assert f"D4RL-normalised score {ev['d4rl_score']:.1f} +- {ev['d4rl_score_se']:.1f}" in out
+    assert "D4RL" not in cli("evaluate", "--random", "--env", "InvertedPendulum-v5", "--episodes", 2).output
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id, graph", [("Hopper-v5", "hopper.yaml"), ("Walker2d-v5", "walker.yaml"),
                                            ("HalfCheetah-v5", "halfcheetah.yaml"), (GRID, "grid.yaml")])
@@ -198,6 +212,10 @@ def test_pipeline_on_each_env(tmp_path, env_id, graph):
     assert world["facts"]["termination"] == facts["termination"]  # the env's own rule travels with the model
     ev = json.loads((r / "eval.json").read_text())
     assert ev["env_id"] == env_id and ev["episodes"] == 2 and all(np.isfinite(ev["returns"]))
+    ref = env_spec(env_id).d4rl_reference
+    assert ("d4rl_score" in ev) == (ref is not None)
+    if ref is not None:
+        assert ev["d4rl_score"] == pytest.approx(100 * (ev["mean"] - ref[0]) / (ref[1] - ref[0]))
 
 
 def test_halfcheetah_makes_no_mujoco_log_and_no_known_warning(tmp_path, monkeypatch, capfd):

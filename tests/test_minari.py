@@ -23,7 +23,7 @@ def write_minari(d: TransitionData, folder, env_id="InvertedPendulum-v5"):
     data.mkdir(parents=True)
     starts = np.flatnonzero(d.step_index == 0).tolist() + [len(d)]
     with h5py.File(data / "main_data.hdf5", "w") as f:
-        for i, (a, b) in enumerate(zip(starts[:-1], starts[1:])):
+        for i, (a, b) in enumerate(zip(starts[:-1], starts[1:], strict=True)):
             g = f.create_group(f"episode_{i}")
             g["observations"] = np.concatenate([d.observations[a:b], d.next_observations[b - 1:b]])
             g["actions"] = d.actions[a:b]

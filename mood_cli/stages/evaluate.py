@@ -10,7 +10,7 @@ import torch
 from ..artifacts import atomic_write, load_checkpoint
 from ..environments import RealEnv, env_facts
 from ..errors import MoodError
-from ..evaluation import EvalResult, evaluate_policy
+from ..evaluation import EvalResult, d4rl_score, evaluate_policy
 from ..policies import GaussianPolicy, UniformPolicy
 
 __all__ = ["EvaluateConfig", "run_evaluate"]
@@ -54,8 +54,10 @@ def run_evaluate(cfg: EvaluateConfig) -> tuple[str, EvalResult]:
     env.close()
     if cfg.json:
         with atomic_write(cfg.json) as tmp:
+            score = d4rl_score(env_id, res.mean, res.se)
+            extra = {"d4rl_score": score[0], "d4rl_score_se": score[1]} if score else {}
             tmp.write_text(json.dumps({"env_id": env_id, "policy": cfg.policy or "random", "seed": cfg.seed,
-                                       **res.as_dict()}, indent=2))
+                                       **res.as_dict(), **extra}, indent=2))
     return env_id, res
 
 
