@@ -189,7 +189,11 @@ def _read_minari(f: h5py.File, file: Path) -> tuple[dict[str, np.ndarray], dict[
                                 "observations and actions; flatten them before loading")
         obs, act = _read(g, "observations", file), _read(g, "actions", file)
         rew = _read(g, "rewards", file).reshape(-1)
-        if obs.ndim != 2 or act.ndim != 2 or obs.shape[0] != act.shape[0] + 1 or rew.shape[0] != act.shape[0]:
+        if obs.ndim != 2 or act.ndim != 2:
+            raise MoodError(f"{file}: {name} has observations of shape {obs.shape} and actions of shape "
+                            f"{act.shape}: mood needs Box spaces (steps x features); a Discrete action space "
+                            "is not supported")
+        if obs.shape[0] != act.shape[0] + 1 or rew.shape[0] != act.shape[0]:
             raise MoodError(f"{file}: {name} has {obs.shape[0]} observations, {len(act)} actions and {len(rew)} "
                             "rewards: a Minari episode of T steps holds T + 1 observations")
         cols["observations"].append(obs[:-1])

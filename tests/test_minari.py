@@ -88,6 +88,8 @@ def test_a_folder_that_is_not_minari_is_one_error_line(tmp_path):
 @pytest.mark.parametrize("mutate, message", [
     (lambda g: (g.__delitem__("observations"), g.create_group("observations")), "Dict or Tuple space"),
     (lambda g: g.__delitem__("truncations"), "lacks 'truncations'"),
+    (lambda g: (g.__delitem__("actions"), g.create_dataset("actions", data=np.zeros(3, dtype=np.int64))),
+     "Discrete action space"),
     (lambda g: (g.__delitem__("rewards"), g.create_dataset("rewards", data=np.ones(2))), r"T \+ 1 observations"),
 ])
 def test_bad_minari_episodes_give_one_clear_error(minari_folder, mutate, message):
