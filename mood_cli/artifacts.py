@@ -85,10 +85,10 @@ def sha256_file(path: str | Path) -> str:
     bytes, in sorted order, so any change to any file in it changes the hash.
     """
     path = Path(path)
+    folder = path.is_dir()
     h = hashlib.sha256()
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    for file in files:
-        if path.is_dir():
+    for file in sorted(p for p in path.rglob("*") if p.is_file()) if folder else [path]:
+        if folder:
             h.update(file.relative_to(path).as_posix().encode() + b"\0")
         with open(file, "rb") as f:
             for block in iter(lambda: f.read(1 << 20), b""):

@@ -226,14 +226,13 @@ def evaluate(
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write the result as JSON.")] = None,
 ) -> None:
     """Run a policy in the real env over seeded episodes; print mean and standard error."""
-    from .evaluation import d4rl_score
     from .stages.evaluate import EvaluateConfig, run_evaluate
-    env_id, res = _run(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
-                                                          random, stochastic, str(json_out) if json_out else None)))
-    score = d4rl_score(env_id, res.mean, res.se)
+    out = _run(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
+                                                   random, stochastic, str(json_out) if json_out else None)))
+    res, score = out.eval, out.d4rl
     normalised = f"; D4RL-normalised score {score[0]:.1f} +- {score[1]:.1f}" if score else ""
-    typer.echo(f"{env_id}: return {res.mean:.1f} +- {res.se:.1f} (standard error, {len(res.returns)} episodes)"
-               f"{normalised}")
+    typer.echo(f"{out.env_id}: return {res.mean:.1f} +- {res.se:.1f} (standard error, {len(res.returns)} "
+               f"episodes){normalised}")
 
 
 @app.command()

@@ -145,25 +145,25 @@ def load_dataset(path: str | Path) -> TransitionData:
                         "re-create it with `mood collect` or `mood split`") from None
     try:
         with f:
-            if "observations" not in f and any(k.startswith("episode_") for k in f):
-                arrays, attrs = _read_minari(f, file)
-                return _validate(arrays, attrs, path)
-            missing = [k for k in ("observations", "actions", "rewards", "terminals") if k not in f]
-            if missing:
-                raise MoodError(f"{path} lacks the key(s) {', '.join(missing)}: a data set needs the D4RL "
-                                f"keys {', '.join(KEYS)}")
-            arrays = {k: _read(f, k, path) for k in KEYS if k in f}
-            for k in ("episode_index", "episode_return", "step_index"):
-                if k in f:
-                    arrays[k] = _read(f, k, path)
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in attrs.items()}
+            minari = "observations" not in f and any(k.startswith("episode_") for k in f)
+            arrays, attrs = _read_minari(f, file) if minari else _read_flat(f, path)
     except MoodError:
         raise
     except Exception as exc:  # noqa: BLE001 - h5py raises many types on damaged files
         raise MoodError(f"{path} could not be read ({type(exc).__name__}): the file is damaged; "
                         "re-create it with `mood collect`") from None
     return _validate(arrays, attrs, path)
+
+
+def _read_flat(f: h5py.File, path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The step-aligned columns and attributes of a file in mood's or D4RL's flat layout."""
+    missing = [k for k in ("observations", "actions", "rewards", "terminals") if k not in f]
+    if missing:
+        raise MoodError(f"{path} lacks the key(s) {', '.join(missing)}: a data set needs the D4RL "
+                        f"keys {', '.join(KEYS)}")
+    arrays = {k: _read(f, k, path) for k in COLUMNS if k in f}
+    attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    return arrays, {k: (v.item() if isinstance(v, np.generic) else v) for k, v in attrs.items()}
 
 
 def _minari_file(folder: Path) -> Path:

@@ -82,7 +82,7 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     rows: list[dict] = []
     if cfg.random_episodes > 0:
         from .stages.evaluate import EvaluateConfig, run_evaluate
-        _, ev = run_evaluate(EvaluateConfig(env=env_id, episodes=cfg.random_episodes, random=True))
+        ev = run_evaluate(EvaluateConfig(env=env_id, episodes=cfg.random_episodes, random=True)).eval
         rows.append({"method": "Random policy", "return": ev.mean, "se": ev.se, "seeds": 1,
                      "episodes": cfg.random_episodes})
     top = None

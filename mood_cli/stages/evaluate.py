@@ -13,7 +13,7 @@ from ..errors import MoodError
 from ..evaluation import EvalResult, d4rl_score, evaluate_policy
 from ..policies import GaussianPolicy, UniformPolicy
 
-__all__ = ["EvaluateConfig", "run_evaluate"]
+__all__ = ["EvaluateConfig", "EvaluateResult", "run_evaluate"]
 
 
 @dataclass
@@ -27,8 +27,16 @@ class EvaluateConfig:
     json: str | None = None
 
 
-def run_evaluate(cfg: EvaluateConfig) -> tuple[str, EvalResult]:
-    """Returns the env id and the evaluation; writes ``--json`` atomically if asked."""
+@dataclass
+class EvaluateResult:
+    env_id: str
+    eval: EvalResult
+    #: D4RL-normalised (score, standard error), where the env has D4RL reference returns
+    d4rl: tuple[float, float] | None
+
+
+def run_evaluate(cfg: EvaluateConfig) -> EvaluateResult:
+    """Evaluate in the real env; writes ``--json`` atomically if asked."""
     if cfg.episodes < 1:
         raise MoodError(f"--episodes must be at least 1, got {cfg.episodes}")
     if cfg.random == (cfg.policy is not None):
@@ -52,12 +60,12 @@ def run_evaluate(cfg: EvaluateConfig) -> tuple[str, EvalResult]:
     env = RealEnv(env_id, cfg.episodes)
     res = evaluate_policy(env, policy, cfg.episodes, cfg.seed, deterministic=not cfg.stochastic)
     env.close()
+    score = d4rl_score(env_id, res.mean, res.se)
     if cfg.json:
+        extra = {"d4rl_score": score[0], "d4rl_score_se": score[1]} if score else {}
         with atomic_write(cfg.json) as tmp:
-            score = d4rl_score(env_id, res.mean, res.se)
-            extra = {"d4rl_score": score[0], "d4rl_score_se": score[1]} if score else {}
             tmp.write_text(json.dumps({"env_id": env_id, "policy": cfg.policy or "random", "seed": cfg.seed,
                                        **res.as_dict(), **extra}, indent=2))
-    return env_id, res
+    return EvaluateResult(env_id, res, score)
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from ..artifacts import check_output_path, provenance, save_checkpoint, sha256_file
+from ..artifacts import check_output_path, provenance, save_checkpoint
 from ..datasets import load_dataset
 from ..errors import MoodError
 from ..fitting import batched, fit, resolve_device
@@ -121,17 +121,17 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     if not torch.isfinite(ll_all).all():
         raise MoodError("the fitted flow gives non-finite log-likelihoods: raise --noise or lower --lr")
     qs = {str(q): torch.quantile(ll_all[:1_000_000].double(), q).item() for q in QUANTILES}
+    prov = provenance("fit-flow", asdict(cfg), {"data": cfg.data, **({"graph": cfg.graph} if cfg.graph else {})})
     blob = {
         **flow.to_checkpoint(),
         "graph": graph.to_dict() if graph is not None else None,
         "env_id": data.env_id,
         "obs_dim": data.obs_dim,
         "act_dim": data.act_dim,
-        "data_sha256": sha256_file(cfg.data),
+        "data_sha256": prov["inputs"]["data"]["sha256"],
         "logp_quantiles": qs,
         "metrics": dict(last),
-        "provenance": provenance("fit-flow", asdict(cfg), {"data": cfg.data, **({"graph": cfg.graph}
-                                                                                   if cfg.graph else {})}),
+        "provenance": prov,
     }
     save_checkpoint(out, "flow", blob)
     clear_resume(run.path)

@@ -142,14 +142,15 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
     if test is not None:
         errors["test"] = one_step_errors(world, test, cfg.error_rows, device)
     inputs = {k: v for k, v in (("data", cfg.data), ("flow", cfg.flow), ("test", cfg.test)) if v}
+    prov = provenance("fit-mapper", asdict(cfg), inputs)
     ckpt = {
         **world.to_checkpoint(),
         "start_states": torch.as_tensor(data.episode_starts()),
         "logp_threshold": None,
         "one_step_errors": errors,
-        "data_sha256": sha256_file(cfg.data),
+        "data_sha256": prov["inputs"]["data"]["sha256"],
         **extra,
-        "provenance": provenance("fit-mapper", asdict(cfg), inputs),
+        "provenance": prov,
     }
     save_checkpoint(out, "world", ckpt)
     clear_resume(run.path)
