@@ -225,7 +225,10 @@ def evaluate(
     stochastic: Annotated[bool, typer.Option("--stochastic", help="Sample actions instead of the mean.")] = False,
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write the result as JSON.")] = None,
 ) -> None:
-    """Run a policy in the real env over seeded episodes; print mean and standard error."""
+    """Run a policy in the real env over seeded episodes; print mean and standard error.
+
+    On Hopper, Walker2d and HalfCheetah the D4RL-normalised score is printed too (and written to --json).
+    """
     from .stages.evaluate import EvaluateConfig, run_evaluate
     out = _run(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
                                                    random, stochastic, str(json_out) if json_out else None)))
