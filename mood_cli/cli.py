@@ -82,7 +82,7 @@ def collect(
                                                  episodes_per_update=episodes_per_update, quiet=quiet,
                                                  exhaustive=exhaustive)))
     console.print(f"wrote {res.output}: {res.transitions} transitions, {res.episodes} episodes; mean return "
-                  f"first 100 {res.mean_return_first:.1f}, last 100 {res.mean_return_last:.1f} "
+                  f"first 100 {res.mean_return_first:z.1f}, last 100 {res.mean_return_last:z.1f} "
                   f"({res.steps_per_second:.0f} steps/s)")
 
 
@@ -104,7 +104,7 @@ def split(
     res = _run(lambda: run_split(SplitConfig(str(data), str(output), quality, episodes, max_rows, seed,
                                              states=states)))
     console.print(f"wrote {res.output}: {res.transitions} transitions from {res.episodes} episodes; "
-                  f"top-10% episode return {res.top10_return:.1f}")
+                  f"top-10% episode return {res.top10_return:z.1f}")
 
 
 @app.command("fit-flow")
@@ -211,8 +211,8 @@ def train_policy(
         str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
         batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume,
         setting, ood_bootstrap)))
-    console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:.1f} "
-                  f"+- {res.final_real_se:.1f} (best {res.best_real_return:.1f})")
+    console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:z.1f} "
+                  f"+- {res.final_real_se:z.1f} (best {res.best_real_return:z.1f})")
 
 
 @app.command()
@@ -233,8 +233,8 @@ def evaluate(
     out = _run(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
                                                    random, stochastic, str(json_out) if json_out else None)))
     res, score = out.eval, out.d4rl
-    normalised = f"; D4RL-normalised score {score[0]:.1f} +- {score[1]:.1f}" if score else ""
-    typer.echo(f"{out.env_id}: return {res.mean:.1f} +- {res.se:.1f} (standard error, {len(res.returns)} "
+    normalised = f"; D4RL-normalised score {score[0]:z.1f} +- {score[1]:z.1f}" if score else ""
+    typer.echo(f"{out.env_id}: return {res.mean:z.1f} +- {res.se:z.1f} (standard error, {len(res.returns)} "
                f"episodes){normalised}")
 
 

@@ -99,7 +99,7 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     md = io.StringIO()
     md.write(f"| {env_id} | final real return | +- s.e. | seeds | training episodes |\n|---|---|---|---|---|\n")
     for r in rows:
-        md.write(f"| {r['method']} | {r['return']:.1f} | {r['se']:.1f} | {r['seeds']} | {r['episodes']} |\n")
+        md.write(f"| {r['method']} | {r['return']:z.1f} | {r['se']:z.1f} | {r['seeds']} | {r['episodes']} |\n")
     unfinished = [r["folder"] for r in runs if not finished(r["folder"])]
     if unfinished:
         md.write(f"\nUnfinished, their latest point is shown, not a final return ({len(unfinished)}): "
@@ -238,12 +238,12 @@ def run_grid_report(root: str, output: str) -> ReportResult:
                     rows.append({"env": env, "setting": setting, "method": method, "return": m, "se": se,
                                  "seeds": len(rs), "episodes": rs[0]["curve"][-1][0],
                                  "paper": paper[i] if paper else ""})
-                    cell = f"{m:.0f} +- {se:.0f} ({len(rs)})"
+                    cell = f"{m:z.0f} +- {se:z.0f} ({len(rs)})"
                 else:
                     cell = "-"
                 line.append(cell + (f" [paper {paper[i]}]" if paper else ""))
             top = tops.get((env, setting.split("-")[1]))
-            line.append(("-" if top is None else f"{top:.0f}") + (f" [paper {paper[-1]}]" if paper else ""))
+            line.append(("-" if top is None else f"{top:z.0f}") + (f" [paper {paper[-1]}]" if paper else ""))
             md.write("| " + " | ".join(line) + " |\n")
     md.write("\nTraining episodes at the final point: "
              + ", ".join(f"{algo} {' / '.join(map(str, sorted(n)))}" for algo, n in sorted(budgets.items())) + "\n")
