@@ -5,6 +5,7 @@
 #   make -f examples/Makefile runs/paper/Hopper/ppo-low/MOOD-CRL/seed0.pt   # one cell, one seed
 #   make -f examples/Makefile report                            # the figure and table from what exists
 #   make -f examples/Makefile grid-ood                          # the grid OOD experiment (CNF against MLP)
+#   make -f examples/Makefile archive                           # logs without data/checkpoints -> results/
 #
 # Stages shared by several runs (data, splits, flows, worlds) are built once; independent runs go side
 # by side with -j (each process gets one torch thread); a rerun skips finished artifacts and the
@@ -57,7 +58,7 @@ world_MOOD-RL := rl
 world_MOPO := mopo
 world_MLP := mlp
 
-.PHONY: all report grid-ood
+.PHONY: all report grid-ood archive
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 .SECONDARY:
@@ -117,6 +118,13 @@ all: $(ALL_RUNS)
 
 report:
 	$(MOOD) report --grid $(ROOT) -o $(ROOT)/report
+
+# Finished stages' logs and the splits' top-10% returns, small enough to commit; `mood report --grid
+# $(ARCHIVE)` draws the same figure and table from them (scripts/archive_runs.py).
+PYTHON ?= .venv/bin/python
+ARCHIVE ?= results/$(PRESET)
+archive:
+	$(PYTHON) scripts/archive_runs.py $(ROOT) $(ARCHIVE)
 
 # --- the grid OOD experiment (docs/grid_experiment.md) ------------------------------------------------------
 # Every (free cell, move) pair of the 15x15 grid; CNF and MLP worlds fit on the states s >= 45 and scored on

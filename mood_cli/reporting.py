@@ -220,10 +220,14 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     tops = {}
     for env in envs:
         for q in ("low", "medium"):
-            path = root_path / env / f"{q}.h5"
+            path, archived = root_path / env / f"{q}.h5", root_path / env / "splits.json"
             if path.is_file():
                 from .datasets import load_dataset
                 tops[(env, q)] = load_dataset(path).top_return(0.1)
+            elif archived.is_file():  # an archive of the logs (scripts/archive_runs.py) keeps no data sets
+                entry = _json(archived).get(q)
+                if isinstance(entry, dict) and isinstance(entry.get("top10_return"), (int, float)):
+                    tops[(env, q)] = float(entry["top10_return"])
     rows, md = [], io.StringIO()
     md.write("| env | setting | " + " | ".join(METHODS) + " | top 10% of data |\n")
     md.write("|---|---|" + "---|" * (len(METHODS) + 1) + "\n")
@@ -263,11 +267,15 @@ def run_grid_report(root: str, output: str) -> ReportResult:
 
 
 def _result(folder: Path) -> dict:
+    return _json(folder / "result.json", "delete it and rerun that stage with --resume")
+
+
+def _json(path: Path, fix: str = "archive the experiment again with scripts/archive_runs.py") -> dict:
+    """A JSON object from ``path`` ({} for another JSON value); invalid JSON is an error naming ``fix``."""
     try:
-        res = json.loads((folder / "result.json").read_text())
+        res = json.loads(path.read_text())
     except (ValueError, UnicodeDecodeError) as e:
-        raise MoodError(f"{folder / 'result.json'} is not valid JSON ({e}): delete it and rerun that stage "
-                        "with --resume") from None
+        raise MoodError(f"{path} is not valid JSON ({e}): {fix}") from None
     return res if isinstance(res, dict) else {}
 
 

@@ -1,0 +1,70 @@
+"""Copy an experiment folder's logs, without its data sets and checkpoints, into a folder to keep.
+
+For every finished stage (a folder with ``result.json``: policy runs, flows, worlds) the text files
+``config.yaml``, ``metrics.csv``, ``result.json`` and ``log.txt`` are copied to the same relative
+path; for every split ``ENV/{low,medium}.h5`` its top-10% episode return goes to ``ENV/splits.json``.
+``mood report --grid DEST`` then draws the same figure and table as on the source folder (it reads
+``splits.json`` where the data sets are absent), so results measured on different machines or days
+can be committed, merged and reported together. Unfinished stages are skipped; an existing
+archive is updated in place (a file of the same name is replaced).
+
+    python scripts/archive_runs.py runs/paper results/paper
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from mood_cli.artifacts import atomic_write
+from mood_cli.datasets import load_dataset
+from mood_cli.errors import MoodError
+
+__all__ = ["archive", "LOGS"]
+
+LOGS = ("config.yaml", "metrics.csv", "result.json", "log.txt")
+
+
+def archive(src: str | Path, dest: str | Path) -> list[str]:
+    """Copy finished stages' logs and the splits' top-10% returns; returns the copied folders."""
+    src, dest = Path(src), Path(dest)
+    if not src.is_dir():
+        raise ValueError(f"{src} is not a folder: pass the experiment root (e.g. runs/paper)")
+    if dest.resolve().is_relative_to(src.resolve()):
+        raise ValueError(f"{dest} is inside {src}: archive to a folder outside the experiment")
+    copied = []
+    for result in sorted(src.rglob("result.json")):
+        folder = result.parent.relative_to(src)
+        (dest / folder).mkdir(parents=True, exist_ok=True)
+        for name in LOGS:
+            if (result.parent / name).is_file():
+                with atomic_write(dest / folder / name) as tmp:
+                    shutil.copyfile(result.parent / name, tmp)
+        copied.append(folder.as_posix())
+    for env in sorted(p for p in src.iterdir() if p.is_dir()):
+        splits = {q: {"top10_return": load_dataset(env / f"{q}.h5").top_return(0.1)}
+                  for q in ("low", "medium") if (env / f"{q}.h5").is_file()}
+        if splits:
+            (dest / env.name).mkdir(parents=True, exist_ok=True)
+            with atomic_write(dest / env.name / "splits.json") as tmp:
+                tmp.write_text(json.dumps(splits, indent=1) + "\n")
+    return copied
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 2:
+        print("usage: python scripts/archive_runs.py EXPERIMENT_ROOT ARCHIVE", file=sys.stderr)
+        return 2
+    try:
+        copied = archive(*argv)
+    except (ValueError, OSError, MoodError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"archived {len(copied)} finished stages from {argv[0]} into {argv[1]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,53 @@
+"""scripts/archive_runs.py: an experiment's logs without its data and checkpoints report the same."""
+
+import importlib.util
+import json
+import shutil
+
+import pytest
+
+from mood_cli.datasets import load_dataset
+from mood_cli.errors import MoodError
+from mood_cli.reporting import run_grid_report
+from mood_cli.stages.split import SplitConfig, run_split
+from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
+
+from .conftest import ROOT
+
+spec = importlib.util.spec_from_file_location("archive_runs", ROOT / "scripts" / "archive_runs.py")
+archive_runs = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(archive_runs)
+
+
+def test_archive_keeps_logs_and_split_tops_and_reports_the_same(ip_data, tmp_path, capsys):
+    src, dest = tmp_path / "exp", tmp_path / "kept"
+    env = src / "InvertedPendulum"
+    env.mkdir(parents=True)
+    shutil.copyfile(ip_data, env / "data.h5")
+    run_split(SplitConfig(str(env / "data.h5"), str(env / "low.h5"), episodes="0:80"))
+    for seed in (0, 1):
+        run_train_policy(TrainPolicyConfig(str(env / "online-ppo" / f"seed{seed}.pt"), env="InvertedPendulum-v5",
+                                           algo="ppo", episodes=4, batch_episodes=2, eval_every=2, eval_episodes=2,
+                                           max_steps=25, seed=seed, setting="online-ppo", quiet=True))
+    (env / "online-ppo" / "seed1" / "result.json").unlink()  # a run still going: not archived
+    before = run_grid_report(str(src), str(tmp_path / "r1"))
+
+    assert archive_runs.main([str(src), str(dest)]) == 0
+    assert "archived 1 finished stages" in capsys.readouterr().out
+    kept = sorted(p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file())
+    assert kept == ["InvertedPendulum/online-ppo/seed0/" + n for n in sorted(archive_runs.LOGS)] + [
+        "InvertedPendulum/splits.json"]
+    top = json.loads((dest / "InvertedPendulum" / "splits.json").read_text())["low"]["top10_return"]
+    assert top == load_dataset(env / "low.h5").top_return(0.1) > 0
+    after = run_grid_report(str(dest), str(tmp_path / "r2"))
+    # the same cells and returns, the same top-10% line; only the unfinished run is no longer listed
+    assert after.rows == before.rows
+    assert after.table_markdown == before.table_markdown.split("\nNot counted")[0]
+    assert f"| {top:.0f} [paper 150] |" in after.table_markdown and after.plot_path.is_file()
+    (dest / "InvertedPendulum" / "splits.json").write_text("[1, 2")  # a damaged archive: one clear error
+    with pytest.raises(MoodError, match="splits.json is not valid JSON .*archive_runs.py"):
+        run_grid_report(str(dest), str(tmp_path / "r3"))
+
+    assert archive_runs.main([str(src), str(src / "inside")]) == 2
+    assert "inside" in capsys.readouterr().err and not (src / "inside").exists()
+    assert archive_runs.main([str(tmp_path / "missing"), str(dest)]) == 2
