@@ -182,10 +182,11 @@ def test_d4rl_normalised_score(tmp_path):
     assert "D4RL" not in cli("evaluate", "--random", "--env", "InvertedPendulum-v5", "--episodes", 2).output
 
 
-def test_scores_rounding_to_zero_print_without_a_minus_sign():
-    # a random Walker2d policy's mean return is -0.1 (D4RL score -0.0017): printed as 0.0, not -0.0
-    out = cli("evaluate", "--random", "--env", "Walker2d-v5", "--episodes", 2).output
-    assert "return -0.1 +- 5.8" in out and "D4RL-normalised score 0.0 +- 0.1" in out and "-0.0" not in out
+def test_scores_rounding_to_zero_print_without_a_minus_sign(tmp_path):
+    out = cli("evaluate", "--random", "--env", "Walker2d-v5", "--episodes", 2, "--json", tmp_path / "e.json").output
+    score = json.loads((tmp_path / "e.json").read_text())["d4rl_score"]
+    assert -0.05 < score < 0  # a random Walker2d policy: a score that rounds to -0.0 ...
+    assert "D4RL-normalised score 0.0 +- " in out and "-0.0" not in out  # ... is printed as 0.0
 
 
 @pytest.mark.slow
