@@ -219,15 +219,16 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     envs = sorted({k[0] for k in cells}, key=lambda e: [*PAPER_ENVS, e].index(e))
     tops = {}
     for env in envs:
+        archived = root_path / env / "splits.json"  # an archive of the logs (scripts/archive_runs.py) keeps no data
+        missing = not all((root_path / env / f"{q}.h5").is_file() for q in ("low", "medium"))
+        kept = _json(archived) if missing and archived.is_file() else {}
         for q in ("low", "medium"):
-            path, archived = root_path / env / f"{q}.h5", root_path / env / "splits.json"
+            path, entry = root_path / env / f"{q}.h5", kept.get(q)
             if path.is_file():
                 from .datasets import load_dataset
                 tops[(env, q)] = load_dataset(path).top_return(0.1)
-            elif archived.is_file():  # an archive of the logs (scripts/archive_runs.py) keeps no data sets
-                entry = _json(archived).get(q)
-                if isinstance(entry, dict) and isinstance(entry.get("top10_return"), (int, float)):
-                    tops[(env, q)] = float(entry["top10_return"])
+            elif isinstance(entry, dict) and isinstance(entry.get("top10_return"), (int, float)):
+                tops[(env, q)] = float(entry["top10_return"])
     rows, md = [], io.StringIO()
     md.write("| env | setting | " + " | ".join(METHODS) + " | top 10% of data |\n")
     md.write("|---|---|" + "---|" * (len(METHODS) + 1) + "\n")

@@ -37,8 +37,7 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
     copied = []
     for result in sorted(src.rglob("result.json")):
         folder = result.parent.relative_to(src)
-        (dest / folder).mkdir(parents=True, exist_ok=True)
-        for name in LOGS:
+        for name in LOGS:  # atomic_write makes the folders
             if (result.parent / name).is_file():
                 with atomic_write(dest / folder / name) as tmp:
                     shutil.copyfile(result.parent / name, tmp)
@@ -47,7 +46,6 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
         splits = {q: {"top10_return": load_dataset(env / f"{q}.h5").top_return(0.1)}
                   for q in ("low", "medium") if (env / f"{q}.h5").is_file()}
         if splits:
-            (dest / env.name).mkdir(parents=True, exist_ok=True)
             with atomic_write(dest / env.name / "splits.json") as tmp:
                 tmp.write_text(json.dumps(splits, indent=1) + "\n")
     return copied
