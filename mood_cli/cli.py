@@ -245,8 +245,9 @@ def report(
     data: Annotated[Path | None, typer.Option(help="Training data set, for the top-10% line.")] = None,
     random_episodes: Annotated[int, typer.Option(help="Episodes for the random-policy row (0: skip).")] = 20,
     grid: Annotated[Path | None, typer.Option(help="Instead of RUNS: an experiment folder of "
-                                                   "examples/Makefile; draws the paper's figure and table, "
-                                                   "and lists every counted run in runs.csv.")] = None,
+                                                   "examples/Makefile (or its archive of logs, `make archive`); "
+                                                   "draws the paper's figure and table, and lists every counted "
+                                                   "run in runs.csv.")] = None,
 ) -> None:
     """Aggregate runs into a results table (Markdown, CSV) and learning curves (PNG)."""
     from .reporting import ReportConfig, run_grid_report, run_report
