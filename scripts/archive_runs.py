@@ -34,6 +34,10 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
         raise ValueError(f"{src} is not a folder: pass the experiment root (e.g. runs/paper)")
     if dest.resolve().is_relative_to(src.resolve()):
         raise ValueError(f"{dest} is inside {src}: archive to a folder outside the experiment")
+    # read every split first: a damaged data set stops the archive before anything is written
+    splits = {env.name: {q: {"top10_return": load_dataset(env / f"{q}.h5").top_return(0.1)}
+                         for q in ("low", "medium") if (env / f"{q}.h5").is_file()}
+              for env in sorted(p for p in src.iterdir() if p.is_dir())}
     copied = []
     for result in sorted(src.rglob("result.json")):
         folder = result.parent.relative_to(src)
@@ -42,12 +46,10 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
                 with atomic_write(dest / folder / name) as tmp:
                     shutil.copyfile(result.parent / name, tmp)
         copied.append(folder.as_posix())
-    for env in sorted(p for p in src.iterdir() if p.is_dir()):
-        splits = {q: {"top10_return": load_dataset(env / f"{q}.h5").top_return(0.1)}
-                  for q in ("low", "medium") if (env / f"{q}.h5").is_file()}
-        if splits:
-            with atomic_write(dest / env.name / "splits.json") as tmp:
-                tmp.write_text(json.dumps(splits, indent=1) + "\n")
+    for env, kept in splits.items():
+        if kept:
+            with atomic_write(dest / env / "splits.json") as tmp:
+                tmp.write_text(json.dumps(kept, indent=1) + "\n")
     return copied
 
 
