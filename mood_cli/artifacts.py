@@ -16,6 +16,7 @@ import hashlib
 import json
 import os
 import platform
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,6 +30,7 @@ from .errors import MoodError
 __all__ = [
     "FORMAT",
     "atomic_write",
+    "copy_file",
     "write_csv",
     "sha256_file",
     "versions",
@@ -61,6 +63,13 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+
+
+def copy_file(src: str | Path, dest: str | Path) -> Path:
+    """Copy a file's bytes to ``dest`` atomically (making its folders); returns ``dest``."""
+    with atomic_write(dest) as tmp:
+        shutil.copyfile(src, tmp)
+    return Path(dest)
 
 
 def _umask() -> int:

@@ -14,11 +14,10 @@ archive is updated in place (a file of the same name is replaced).
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 from pathlib import Path
 
-from mood_cli.artifacts import atomic_write
+from mood_cli.artifacts import atomic_write, copy_file
 from mood_cli.datasets import load_dataset
 from mood_cli.errors import MoodError
 
@@ -41,10 +40,9 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
     copied = []
     for result in sorted(src.rglob("result.json")):
         folder = result.parent.relative_to(src)
-        for name in LOGS:  # atomic_write makes the folders
+        for name in LOGS:
             if (result.parent / name).is_file():
-                with atomic_write(dest / folder / name) as tmp:
-                    shutil.copyfile(result.parent / name, tmp)
+                copy_file(result.parent / name, dest / folder / name)
         copied.append(folder.as_posix())
     for env, kept in splits.items():
         if kept:
