@@ -6,6 +6,8 @@
 #   make -f examples/Makefile report                            # the figure and table from what exists
 #   make -f examples/Makefile grid-ood                          # the grid OOD experiment (CNF against MLP)
 #   make -f examples/Makefile archive                           # logs without data/checkpoints -> results/
+#   make -f examples/Makefile ENVS=Hopper pack                  # an unfinished grid, to go on elsewhere:
+#   make -f examples/Makefile ENVS=Hopper unpack                #   checkpoints and resume states, no data
 #
 # Stages shared by several runs (data, splits, flows, worlds) are built once; independent runs go side
 # by side with -j (each process gets one torch thread); a rerun skips finished artifacts and the
@@ -58,7 +60,7 @@ world_MOOD-RL := rl
 world_MOPO := mopo
 world_MLP := mlp
 
-.PHONY: all report grid-ood archive
+.PHONY: all report grid-ood archive pack unpack
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 .SECONDARY:
@@ -125,6 +127,15 @@ PYTHON ?= .venv/bin/python
 ARCHIVE ?= results/$(PRESET)
 archive:
 	$(PYTHON) scripts/archive_runs.py $(ROOT) $(ARCHIVE)
+
+# An unfinished grid carried to another machine or a later day (scripts/carry_runs.py): `pack` copies the
+# ENVS' checkpoints, resume states and logs, not their data sets; `unpack`, in a fresh clone, regenerates
+# the data sets (byte for byte the same) and puts the rest back, so the grid continues where it stopped.
+PACK ?= results/$(PRESET)-pack
+pack:
+	$(PYTHON) scripts/carry_runs.py pack $(ROOT) $(PACK) $(ENVS)
+unpack: $(foreach e,$(ENVS),$(ROOT)/$(e)/low.h5 $(ROOT)/$(e)/medium.h5)
+	$(PYTHON) scripts/carry_runs.py unpack $(PACK) $(ROOT)
 
 # --- the grid OOD experiment (docs/grid_experiment.md) ------------------------------------------------------
 # Every (free cell, move) pair of the 15x15 grid; CNF and MLP worlds fit on the states s >= 45 and scored on

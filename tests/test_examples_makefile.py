@@ -27,6 +27,14 @@ def test_one_cell_builds_data_split_flow_world_then_policy(tmp_path):
     assert "--epochs 100" in out.stdout and "--episodes 1500" in out.stdout  # the fast preset's budgets
 
 
+def test_unpack_regenerates_the_envs_data_sets_before_putting_the_pack_back(tmp_path):
+    out = make("-n", "ENVS=Hopper", f"ROOT={tmp_path}", "MOOD=mood", "PYTHON=python", "unpack")
+    assert out.returncode == 0, out.stderr
+    cmds = [" ".join(line.split()[:2]) for line in out.stdout.splitlines()]
+    assert cmds == ["mood collect", "mood split", "mood split", "python scripts/carry_runs.py"]
+    assert out.stdout.splitlines()[-1].endswith(f"unpack results/paper-pack {tmp_path}")
+
+
 @pytest.mark.slow
 def test_grid_ood_target_runs_the_experiment_and_a_rerun_does_nothing(tmp_path):
     args = ["grid-ood", f"GRID_ROOT={tmp_path}", "GRID_FLOW_EPOCHS=2", "GRID_MAPPER_EPOCHS=2",

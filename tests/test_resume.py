@@ -31,9 +31,9 @@ def wall_s(path):
         return [float(row["wall_s"]) for row in csv.DictReader(f)]
 
 
-def kill_after_checkpoint(args, run_dir, timeout=240):
+def kill_after_checkpoint(args, run_dir, timeout=240, cwd=None):
     """Start a stage, kill -9 it as soon as its first resume.pt exists; return True if it was killed."""
-    proc = subprocess.Popen(mood_cmd(*args), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(mood_cmd(*args), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd)
     t0 = time.time()
     while time.time() - t0 < timeout:
         if (run_dir / "resume.pt").exists():
