@@ -19,7 +19,7 @@ from pathlib import Path
 
 from mood_cli.artifacts import atomic_write, copy_file
 from mood_cli.datasets import load_dataset
-from mood_cli.errors import MoodError
+from mood_cli.errors import script_exit
 
 __all__ = ["archive", "LOGS"]
 
@@ -55,13 +55,7 @@ def main(argv: list[str]) -> int:
     if len(argv) != 2:
         print("usage: python scripts/archive_runs.py EXPERIMENT_ROOT ARCHIVE", file=sys.stderr)
         return 2
-    try:
-        copied = archive(*argv)
-    except (ValueError, OSError, MoodError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(f"archived {len(copied)} finished stages from {argv[0]} into {argv[1]}")
-    return 0
+    return script_exit(lambda: f"archived {len(archive(*argv))} finished stages from {argv[0]} into {argv[1]}")
 
 
 if __name__ == "__main__":

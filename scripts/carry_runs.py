@@ -32,6 +32,7 @@ from pathlib import Path
 import yaml
 
 from mood_cli.artifacts import copy_file, sha256_file
+from mood_cli.errors import script_exit
 from mood_cli.runs import run_dir_for
 
 __all__ = ["pack", "unpack", "DATASETS"]
@@ -126,13 +127,8 @@ def main(argv: list[str]) -> int:
     if len(argv) < 3 or argv[0] not in ("pack", "unpack") or (argv[0] == "unpack" and len(argv) != 3):
         print(usage, file=sys.stderr)
         return 2
-    try:
-        n = pack(argv[1], argv[2], argv[3:]) if argv[0] == "pack" else unpack(argv[1], argv[2])
-    except (ValueError, OSError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(f"{argv[0]}ed {n} files from {argv[1]} into {argv[2]}")
-    return 0
+    work = (lambda: pack(argv[1], argv[2], argv[3:])) if argv[0] == "pack" else (lambda: unpack(argv[1], argv[2]))
+    return script_exit(lambda: f"{argv[0]}ed {work()} files from {argv[1]} into {argv[2]}")
 
 
 if __name__ == "__main__":
