@@ -84,7 +84,7 @@ $(ROOT)/$(1)/models/world-rl-%.pt: $(ROOT)/$(1)/%.h5 $(ROOT)/$(1)/models/flow-rl
 $(ROOT)/$(1)/models/world-mlp-%.pt: $(ROOT)/$(1)/%.h5 $(ROOT)/$(1)/low.h5 $(ROOT)/$(1)/medium.h5
 	$(MOOD) fit-mapper $$< --kind mlp --epochs $(MAPPER_EPOCHS) --test $(ROOT)/$(1)/$$(other_$$*).h5 --resume -q -o $$@
 $(ROOT)/$(1)/models/world-mopo-%.pt: $(ROOT)/$(1)/%.h5 $(ROOT)/$(1)/low.h5 $(ROOT)/$(1)/medium.h5
-	$(MOOD) fit-mapper $$< --kind mopo --epochs $(MAPPER_EPOCHS) --test $(ROOT)/$(1)/$$(other_$$*).h5 -q -o $$@
+	$(MOOD) fit-mapper $$< --kind mopo --epochs $(MAPPER_EPOCHS) --test $(ROOT)/$(1)/$$(other_$$*).h5 --resume -q -o $$@
 endef
 
 # --- per env, setting, method, seed: one policy run -----------------------------------------------------------

@@ -134,9 +134,16 @@ WORLD_KINDS["mopo"] = MopoWorld
 
 def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tensor, max_epochs: int,
                  batch_size: int, lr: float, weight_decay: float, seed: int,
-                 on_epoch: Callable[[int, float, list[float]], None], patience: int = 5) -> dict[str, Any]:
+                 on_epoch: Callable[[int, float, list[float]], None], patience: int = 5,
+                 checkpoint: Callable[[dict[str, Any]], None] | None = None, every: int = 0,
+                 restore: dict[str, Any] | None = None) -> dict[str, Any]:
     """Train with a holdout of min(20%, 1000) rows; stop after ``patience`` epochs without a >1%
-    improvement of any member's holdout MSE; keep each member's best weights; pick the elites."""
+    improvement of any member's holdout MSE; keep each member's best weights; pick the elites.
+
+    Every ``every`` epochs ``checkpoint(state)`` receives the loop's state (the ensemble, its best
+    weights and scores, the early-stopping count, the optimiser and the shuffling generator);
+    passing it back as ``restore`` continues exactly where it stopped, as :func:`mood_cli.fitting.fit`.
+    """
     x_all = torch.cat([s, a], dim=1)
     y_all = mlp_targets(s, s_next, r)
     gen = torch.Generator().manual_seed(seed)
@@ -155,6 +162,13 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
     best_state = {k: v.clone() for k, v in ens.state_dict().items()}
     stale, epoch = 0, 0
     n_tr = len(tr)
+    if restore is not None:
+        ens.load_state_dict(restore["ensemble"])
+        opt.load_state_dict(restore["opt"])
+        gen.set_state(restore["gen"])
+        torch.set_rng_state(restore["rng"])
+        best, best_state = list(restore["best"]), restore["best_state"]
+        stale, epoch = int(restore["stale"]), int(restore["epoch"])
 
     def holdout_mse() -> list[float]:
         with torch.no_grad():
@@ -191,6 +205,10 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
         stale = 0 if improved else stale + 1
         if stale >= patience:
             break
+        if checkpoint is not None and every > 0 and epoch % every == 0 and epoch < max_epochs:
+            checkpoint({"epoch": epoch, "stale": stale, "best": list(best), "best_state": best_state,
+                        "ensemble": ens.state_dict(), "opt": opt.state_dict(), "gen": gen.get_state(),
+                        "rng": torch.get_rng_state()})
     ens.load_state_dict(best_state)
     final = holdout_mse()
     k = len(world.elites)

@@ -67,6 +67,21 @@ def test_fit_flow_resumes_to_the_same_result(ip_data, tmp_path):
     assert not (tmp_path / "cut" / "resume.pt").exists()
 
 
+def test_fit_mapper_mopo_resumes_to_the_same_result(ip_data, tmp_path):
+    """MOPO's early-stopping fit continues with its best weights, scores and patience count."""
+    base = ["fit-mapper", ip_data, "--kind", "mopo", "--epochs", 300, "--lr", 0.01, "--batch-size", 32,
+            "--checkpoint-every", 25, "-q"]  # it stops after about 35 epochs: cut where members stall
+    subprocess.run(mood_cmd(*base, "-o", tmp_path / "full.pt"), check=True, capture_output=True)
+    out = tmp_path / "cut.pt"
+    assert kill_after_checkpoint([*base, "-o", out], tmp_path / "cut"), "finished before it could be killed"
+    subprocess.run(mood_cmd(*base, "-o", out, "--resume"), check=True, capture_output=True)
+    a, b = state(tmp_path / "full.pt", "mopo_state"), state(out, "mopo_state")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    rows = metrics(tmp_path / "full" / "metrics.csv")
+    assert 10 < len(rows) < 300 and rows == metrics(tmp_path / "cut" / "metrics.csv")  # it stopped early
+    assert "resumed after epoch" in (tmp_path / "cut" / "log.txt").read_text()
+
+
 def test_train_policy_resumes_to_the_same_result(ip_world, tmp_path):
     base = ["train-policy", "--world", ip_world, "--algo", "ppo", "--episodes", 120, "--batch-episodes", 4,
             "--eval-every", 4, "--eval-episodes", 2, "--max-steps", 30, "-q"]

@@ -126,7 +126,7 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
                         f"{cfg.data} has {data.obs_dim}/{data.act_dim}: use a split of the same env")
     torch.manual_seed(cfg.seed)
     run: RunDir | None = None
-    state = load_resume(run_dir_for(out), asdict(cfg)) if cfg.resume and cfg.kind != "mopo" else None
+    state = load_resume(run_dir_for(out), asdict(cfg)) if cfg.resume else None
 
     def open_run(message: str) -> tuple[RunDir, dict | None]:
         nonlocal run
@@ -227,17 +227,21 @@ def build_mopo_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
     facts = world_facts(data, None)
     s, a, s2, r = _tensors(data, device)
     world = MopoWorld(facts, cfg.mopo_arch, cfg.mopo_penalty).to(device)
-    run, _ = open_run(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty} "
-                      "(early stopping: --resume restarts it)")
+    run, state = open_run(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty}")
 
     def on_epoch(epoch: int, loss: float, mse: list[float]) -> None:
         run.metric({"epoch": epoch, "nll": loss, "holdout_mse_mean": sum(mse) / len(mse),
                     "holdout_mse_min": min(mse)})
         bar.advance(1, f"NLL {loss:8.4f} holdout MSE {sum(mse) / len(mse):8.5f}")
 
-    with progress("fit-mapper mopo", cfg.epochs, cfg.quiet) as bar:
+    def checkpoint(fit_state: dict) -> None:
+        save_resume(run.path, asdict(cfg), {"fit": fit_state, "rows": run.rows})
+
+    done = state["fit"]["epoch"] if state else 0
+    with progress("fit-mapper mopo", cfg.epochs, cfg.quiet, done) as bar:
         summary = fit_ensemble(world, s, a, s2, r, cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
-                               cfg.seed, on_epoch)
+                               cfg.seed, on_epoch, checkpoint=checkpoint, every=cfg.checkpoint_every,
+                               restore=state["fit"] if state else None)
     run.log(f"ensemble stopped after {summary['epochs']} epochs; holdout MSE {summary['holdout_mse']}; "
             f"elites {summary['elites']}")
     return world, {"fit_summary": summary}
