@@ -1,0 +1,33 @@
+output: runs/paper/Hopper/optidice-medium/seed0.pt
+world: null
+env: null
+data: runs/paper/Hopper/medium.h5
+algo: optidice
+episodes: 3000
+seed: 0
+lr: null
+batch_episodes: null
+eval_every: 100
+eval_episodes: 10
+logp_threshold: null
+max_steps: null
+alpha: null
+device: cpu
+quiet: true
+resume: true
+setting: optidice-medium
+ood_bootstrap: null
+method: OptiDICE
+env_id: Hopper-v5
+logp_threshold_used: null
+algo_config:
+  alpha: 0.1
+  gamma: 0.99
+  lr: 0.0003
+  hidden:
+  - 256
+  - 256
+  batch_size: 512
+  reward_scale: 0.1
+  steps_per_episode: 10
+  batch_episodes: 10
