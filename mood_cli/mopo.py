@@ -167,7 +167,8 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
         opt.load_state_dict(restore["opt"])
         gen.set_state(restore["gen"])
         torch.set_rng_state(restore["rng"])
-        best, best_state = list(restore["best"]), restore["best_state"]
+        best = list(restore["best"])
+        best_state = {k: v.to(s.device) for k, v in restore["best_state"].items()}  # load_resume maps to the CPU
         stale, epoch = int(restore["stale"]), int(restore["epoch"])
 
     def holdout_mse() -> list[float]:
