@@ -94,22 +94,21 @@ def unpack(packed: str | Path, root: str | Path) -> int:
         if sha256_file(root / rel) != digest:
             raise ValueError(f"{root / rel} differs from the data set the packed checkpoints were fitted on: "
                              "regenerate it with the same mood version, command and seed")
-    files = [f for f in _files(packed) if f != packed / DATASETS]
-    for f in files:  # a stage resumes only with the output path it was started with
+    target = {f: root / f.relative_to(packed) for f in _files(packed) if f != packed / DATASETS}
+    for f, t in target.items():  # a stage resumes only with the output path it was started with
         out = f.name == "config.yaml" and _output(f)
-        if out and run_dir_for(out).resolve() != (root / f.relative_to(packed)).parent.resolve():
+        if out and run_dir_for(out).resolve() != t.parent.resolve():
             raise ValueError(f"the packed stage {f.parent.relative_to(packed)} wrote {out}, not under {root}: "
                              "unpack into the experiment root it ran in, from the same folder")
-    clash = [root / f.relative_to(packed) for f in files if (root / f.relative_to(packed)).is_file()
-             and not filecmp.cmp(f, root / f.relative_to(packed), shallow=False)]
+    clash = [t for f, t in target.items() if t.is_file() and not filecmp.cmp(f, t, shallow=False)]
     if clash:
         raise ValueError(f"{clash[0]} exists with other bytes than the pack's ({len(clash)} such files): "
                          "unpack into a fresh experiment folder, or delete them")
     # one time, later than every data set's, so that make rebuilds nothing that was packed
     when = max([time.time()] + [(root / rel).stat().st_mtime + 1 for rel in datasets])
-    for f in files:
-        os.utime(copy_file(f, root / f.relative_to(packed)), (when, when))
-    return len(files)
+    for f, t in target.items():
+        os.utime(copy_file(f, t), (when, when))
+    return len(target)
 
 
 def _output(config: Path) -> str | None:
