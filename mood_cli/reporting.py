@@ -21,7 +21,8 @@ import yaml
 from .artifacts import atomic_write, write_csv
 from .errors import MoodError
 
-__all__ = ["ReportConfig", "ReportResult", "run_report", "run_grid_report", "read_run", "finished", "mean_se", "PAPER"]
+__all__ = ["ReportConfig", "ReportResult", "run_report", "run_grid_report", "read_run", "finished", "mean_se",
+           "read_json_object", "PAPER"]
 
 
 @dataclass
@@ -221,7 +222,7 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     for env in envs:
         archived = root_path / env / "splits.json"  # an archive of the logs (scripts/archive_runs.py) keeps no data
         missing = not all((root_path / env / f"{q}.h5").is_file() for q in ("low", "medium"))
-        kept = _json(archived) if missing and archived.is_file() else {}
+        kept = read_json_object(archived) if missing and archived.is_file() else {}
         for q in ("low", "medium"):
             path, entry = root_path / env / f"{q}.h5", kept.get(q)
             if path.is_file():
@@ -268,10 +269,10 @@ def run_grid_report(root: str, output: str) -> ReportResult:
 
 
 def _result(folder: Path) -> dict:
-    return _json(folder / "result.json", "delete it and rerun that stage with --resume")
+    return read_json_object(folder / "result.json", "delete it and rerun that stage with --resume")
 
 
-def _json(path: Path, fix: str = "archive the experiment again with scripts/archive_runs.py") -> dict:
+def read_json_object(path: Path, fix: str = "archive the experiment again with scripts/archive_runs.py") -> dict:
     """A JSON object from ``path`` ({} for another JSON value); invalid JSON is an error naming ``fix``."""
     try:
         res = json.loads(path.read_text())

@@ -2,7 +2,8 @@
 
 For every finished stage (a folder with ``result.json``: policy runs, flows, worlds) the text files
 ``config.yaml``, ``metrics.csv``, ``result.json`` and ``log.txt`` are copied to the same relative
-path; for every split ``ENV/{low,medium}.h5`` its top-10% episode return goes to ``ENV/splits.json``.
+path; for every split ``ENV/{low,medium}.h5`` its top-10% episode return goes to ``ENV/splits.json``
+(a split the source lacks keeps the entry an earlier archive wrote).
 ``mood report --grid DEST`` then draws the same figure and table as on the source folder (it reads
 ``splits.json`` where the data sets are absent), so results measured on different machines or days
 can be committed, merged and reported together. Unfinished stages are skipped; an existing
@@ -20,6 +21,7 @@ from pathlib import Path
 from mood_cli.artifacts import atomic_write, copy_file
 from mood_cli.datasets import load_dataset
 from mood_cli.errors import script_exit
+from mood_cli.reporting import read_json_object
 
 __all__ = ["archive", "LOGS"]
 
@@ -37,6 +39,10 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
     splits = {env.name: {q: {"top10_return": load_dataset(env / f"{q}.h5").top_return(0.1)}
                          for q in ("low", "medium") if (env / f"{q}.h5").is_file()}
               for env in sorted(p for p in src.iterdir() if p.is_dir())}
+    for env, kept in splits.items():  # an earlier archive's entries stay unless this root measures them again
+        earlier = dest / env / "splits.json"
+        if kept and earlier.is_file():
+            splits[env] = {**read_json_object(earlier, f"delete {earlier} and archive again"), **kept}
     copied = []
     for result in sorted(src.rglob("result.json")):
         folder = result.parent.relative_to(src)

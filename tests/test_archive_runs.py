@@ -51,3 +51,22 @@ def test_archive_keeps_logs_and_split_tops_and_reports_the_same(ip_data, tmp_pat
     assert archive_runs.main([str(src), str(src / "inside")]) == 2
     assert "inside" in capsys.readouterr().err and not (src / "inside").exists()
     assert archive_runs.main([str(tmp_path / "missing"), str(dest)]) == 2
+
+
+def test_archive_keeps_the_split_an_earlier_archive_wrote(ip_data, tmp_path, capsys):
+    """Two roots, one with each split, archived into one folder: splits.json ends with both tops."""
+    dest = tmp_path / "kept"
+    tops = {}
+    for q, episodes in (("low", "0:80"), ("medium", "80:120")):
+        env = tmp_path / q / "InvertedPendulum"
+        env.mkdir(parents=True)
+        run_split(SplitConfig(str(ip_data), str(env / f"{q}.h5"), episodes=episodes))
+        tops[q] = load_dataset(env / f"{q}.h5").top_return(0.1)
+        assert archive_runs.main([str(tmp_path / q), str(dest)]) == 0
+    kept = json.loads((dest / "InvertedPendulum" / "splits.json").read_text())
+    assert kept == {q: {"top10_return": t} for q, t in tops.items()} and tops["low"] != tops["medium"]
+    (dest / "InvertedPendulum" / "splits.json").write_text("{")  # damaged: refused, left as it was
+    capsys.readouterr()
+    assert archive_runs.main([str(tmp_path / "low"), str(dest)]) == 2
+    assert "splits.json is not valid JSON" in capsys.readouterr().err
+    assert (dest / "InvertedPendulum" / "splits.json").read_text() == "{"
