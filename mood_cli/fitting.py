@@ -14,7 +14,7 @@ from torch import Tensor
 
 from .errors import MoodError
 
-__all__ = ["fit", "resolve_device", "batched"]
+__all__ = ["fit", "resolve_device", "batched", "loop_state", "restore_loop"]
 
 
 def resolve_device(name: str) -> torch.device:
@@ -26,6 +26,19 @@ def resolve_device(name: str) -> torch.device:
     if name != "cpu" and not name.startswith("cuda"):
         raise MoodError(f"unknown device '{name}': use cpu, cuda or auto")
     return torch.device(name)
+
+
+def loop_state(epoch: int, opt: torch.optim.Optimizer, gen: torch.Generator) -> dict:
+    """What a training loop needs to continue bit-identically: the epoch, optimiser, shuffling generator, torch RNG."""
+    return {"epoch": epoch, "opt": opt.state_dict(), "gen": gen.get_state(), "rng": torch.get_rng_state()}
+
+
+def restore_loop(state: dict, opt: torch.optim.Optimizer, gen: torch.Generator) -> int:
+    """Put :func:`loop_state`'s state back; returns the epoch it was taken after."""
+    opt.load_state_dict(state["opt"])
+    gen.set_state(state["gen"])
+    torch.set_rng_state(state["rng"])
+    return int(state["epoch"])
 
 
 def fit(loss_fn: Callable[[Tensor], Tensor], params: Iterable[torch.nn.Parameter], n_rows: int,
@@ -43,12 +56,7 @@ def fit(loss_fn: Callable[[Tensor], Tensor], params: Iterable[torch.nn.Parameter
     params = list(params)
     opt = torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
     gen = torch.Generator().manual_seed(seed)
-    first = 1
-    if restore is not None:
-        opt.load_state_dict(restore["opt"])
-        gen.set_state(restore["gen"])
-        torch.set_rng_state(restore["rng"])
-        first = int(restore["epoch"]) + 1
+    first = 1 if restore is None else restore_loop(restore, opt, gen) + 1
     for epoch in range(first, epochs + 1):
         perm = torch.randperm(n_rows, generator=gen).to(device)
         total, count = 0.0, 0
@@ -65,8 +73,7 @@ def fit(loss_fn: Callable[[Tensor], Tensor], params: Iterable[torch.nn.Parameter
             count += rows.numel()
         on_epoch(epoch, total / max(count, 1))
         if checkpoint is not None and every > 0 and epoch % every == 0 and epoch < epochs:
-            checkpoint(epoch, {"epoch": epoch, "opt": opt.state_dict(), "gen": gen.get_state(),
-                               "rng": torch.get_rng_state()})
+            checkpoint(epoch, loop_state(epoch, opt, gen))
 
 
 @torch.no_grad()

@@ -24,6 +24,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from .errors import MoodError
+from .fitting import loop_state, restore_loop
 from .mlp_world import mlp_targets
 from .world_models import WORLD_KINDS, WorldModel
 
@@ -164,12 +165,10 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
     n_tr = len(tr)
     if restore is not None:
         ens.load_state_dict(restore["ensemble"])
-        opt.load_state_dict(restore["opt"])
-        gen.set_state(restore["gen"])
-        torch.set_rng_state(restore["rng"])
+        epoch = restore_loop(restore, opt, gen)
         best = list(restore["best"])
         best_state = {k: v.to(s.device) for k, v in restore["best_state"].items()}  # load_resume maps to the CPU
-        stale, epoch = int(restore["stale"]), int(restore["epoch"])
+        stale = int(restore["stale"])
 
     def holdout_mse() -> list[float]:
         with torch.no_grad():
@@ -207,9 +206,8 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
         if stale >= patience:
             break
         if checkpoint is not None and every > 0 and epoch % every == 0 and epoch < max_epochs:
-            checkpoint({"epoch": epoch, "stale": stale, "best": list(best), "best_state": best_state,
-                        "ensemble": ens.state_dict(), "opt": opt.state_dict(), "gen": gen.get_state(),
-                        "rng": torch.get_rng_state()})
+            checkpoint({**loop_state(epoch, opt, gen), "stale": stale, "best": list(best),
+                        "best_state": best_state, "ensemble": ens.state_dict()})
     ens.load_state_dict(best_state)
     final = holdout_mse()
     k = len(world.elites)
