@@ -17,7 +17,7 @@ from mood_cli.errors import MoodError
 from mood_cli.rollouts import rollout
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
-from mood_cli.stages.fit_mapper import FitMapperConfig, run_fit_mapper
+from mood_cli.stages.fit_mapper import FitMapperConfig, format_errors, run_fit_mapper
 from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
 from mood_cli.world_models import ModelEnv, world_from_checkpoint
 
@@ -99,6 +99,15 @@ def test_mopo_penalises_the_reward(worlds):
     world.generator = torch.Generator().manual_seed(0)
     _, r_raw, _ = world.predict(s, a)
     assert (r_pen < r_raw).all()
+
+
+def test_one_unusable_prediction_in_20000_is_reported_as_a_count():
+    """fit-mapper's summary once printed 'usable predictions 100.0%' when 1 row of 20,000 exploded."""
+    e = {"s_next_mae": 0.09, "copy_s_next_mae": 0.24, "reward_mae": 0.1, "copy_reward_mae": 0.5, "rows": 20000}
+    bad, good = format_errors({"test": {**e, "finite_fraction": 19999 / 20000},
+                               "train": {**e, "finite_fraction": 1.0}})
+    assert "unusable predictions 1 of 20000 rows" in bad and "100.0%" not in bad
+    assert "unusable" not in good
 
 
 def test_gae_bootstraps_on_truncation_but_not_on_termination():

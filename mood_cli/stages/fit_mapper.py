@@ -92,10 +92,15 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
 
 
 def format_errors(errors: dict[str, dict[str, float]]) -> list[str]:
-    """One line per split: the model's one-step MAE next to the copy-the-state baseline."""
+    """One line per split: the model's one-step MAE next to the copy-the-state baseline.
+
+    Unusable predictions are counted in rows, not as a percentage: 1 row in 20,000 would print as 100.0%.
+    """
+    def bad(e: dict[str, float]) -> str:
+        k = round((1 - e["finite_fraction"]) * e["rows"])
+        return f"   unusable predictions {k} of {int(e['rows'])} rows (scored as s' = s, r = 0)" if k else ""
     return [f"{split:5s} one-step MAE  s': {e['s_next_mae']:.5f} (copy-state {e['copy_s_next_mae']:.5f})"
-            f"   r: {e['reward_mae']:.5f} (mean-reward {e['copy_reward_mae']:.5f})"
-            + (f"   usable predictions {e['finite_fraction']:.1%}" if e["finite_fraction"] < 1 else "")
+            f"   r: {e['reward_mae']:.5f} (mean-reward {e['copy_reward_mae']:.5f})" + bad(e)
             for split, e in errors.items()]
 
 
