@@ -1,0 +1,24 @@
+data: runs/paper/Hopper/medium.h5
+output: runs/paper/Hopper/models/world-rl-medium.pt
+flow: runs/paper/Hopper/models/flow-rl-medium.pt
+kind: flow
+test: runs/paper/Hopper/low.h5
+epochs: 1000
+hidden:
+- 512
+- 512
+- 512
+- 512
+activation: leaky_relu
+lr: 0.0001
+weight_decay: 1.0e-05
+batch_size: 1024
+logp_quantile: 0.01
+mopo_arch: published
+mopo_penalty: 1.0
+error_rows: 20000
+checkpoint_every: 50
+resume: true
+seed: 0
+device: cpu
+quiet: true

@@ -1,0 +1,36 @@
+output: runs/paper/Hopper/ppo-medium/MOOD-RL/seed0.pt
+world: runs/paper/Hopper/models/world-rl-medium.pt
+env: null
+data: null
+algo: ppo
+episodes: 3000
+seed: 0
+lr: null
+batch_episodes: null
+eval_every: 100
+eval_episodes: 10
+logp_threshold: null
+max_steps: null
+alpha: null
+device: cpu
+quiet: true
+resume: true
+setting: ppo-medium
+ood_bootstrap: null
+method: MOOD-RL
+env_id: Hopper-v5
+logp_threshold_used: 12.53748077392578
+algo_config:
+  lr: 0.0001
+  critic_lr: 0.003
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip: 0.2
+  epochs: 2
+  minibatch_size: 256
+  max_grad_norm: 0.5
+  hidden:
+  - 64
+  - 64
+  batch_episodes: 10
+  ood_bootstrap: true

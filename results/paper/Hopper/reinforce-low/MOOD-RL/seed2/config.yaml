@@ -1,0 +1,31 @@
+output: runs/paper/Hopper/reinforce-low/MOOD-RL/seed2.pt
+world: runs/paper/Hopper/models/world-rl-low.pt
+env: null
+data: null
+algo: reinforce
+episodes: 5000
+seed: 2
+lr: null
+batch_episodes: null
+eval_every: 100
+eval_episodes: 10
+logp_threshold: null
+max_steps: null
+alpha: null
+device: cpu
+quiet: true
+resume: true
+setting: reinforce-low
+ood_bootstrap: null
+method: MOOD-RL
+env_id: Hopper-v5
+logp_threshold_used: 17.770466232299803
+algo_config:
+  lr: 0.0001
+  gamma: 0.99
+  hidden:
+  - 64
+  - 64
+  batch_episodes: 50
+  episodes_per_update: 1
+  max_grad_norm: 10.0
