@@ -41,11 +41,11 @@ def best_of(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> float
 def build_worlds(env_id: str, workdir: Path, kinds=("MOOD-CRL", "MOOD-RL", "MLP", "MOPO")) -> dict:
     """Paper-sized world models of each kind, fitted for one epoch on a small real data set
     (speed does not depend on how well a model is trained)."""
-    from mood_cli.artifacts import load_checkpoint
+    from mood_cli.core.artifacts import load_checkpoint
+    from mood_cli.models.worlds import world_from_checkpoint
     from mood_cli.stages.collect import CollectConfig, run_collect
     from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
     from mood_cli.stages.fit_mapper import FitMapperConfig, run_fit_mapper
-    from mood_cli.world_models import world_from_checkpoint
 
     workdir.mkdir(parents=True, exist_ok=True)
     data = workdir / "data.h5"

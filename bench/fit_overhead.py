@@ -17,9 +17,10 @@ from pathlib import Path
 import torch
 from common import GRAPHS, ROOT, machine
 
-from mood_cli.datasets import load_dataset
-from mood_cli.flows import TupleFlow, standardization
-from mood_cli.graphs import load_graph
+from mood_cli.data.datasets import load_dataset
+from mood_cli.graphs.format import load_graph
+from mood_cli.models.flows import TupleFlow
+from mood_cli.models.layers import standardization
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
 

@@ -16,10 +16,10 @@ import argparse
 import torch
 from common import GRAPHS, ROOT, best_of, machine
 
-from mood_cli.environments import env_facts
-from mood_cli.flows import TupleFlow
-from mood_cli.graphs import load_graph
-from mood_cli.world_models import output_generations
+from mood_cli.envs.real import env_facts
+from mood_cli.graphs.format import load_graph
+from mood_cli.models.flows import TupleFlow
+from mood_cli.models.worlds.flow import output_generations
 
 
 def main() -> None:

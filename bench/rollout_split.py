@@ -14,9 +14,9 @@ import time
 
 import torch
 
-from mood_cli.environments import RealEnv
-from mood_cli.policies import GaussianPolicy
-from mood_cli.rollouts import rollout
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.envs.real import RealEnv
+from mood_cli.envs.rollouts import rollout
 
 
 def main() -> None:

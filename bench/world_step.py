@@ -19,7 +19,7 @@ from typing import TypeVar
 import torch
 from common import best_of, build_worlds, machine
 
-from mood_cli.environments import make_env
+from mood_cli.envs.real import make_env
 
 T = TypeVar("T")
 

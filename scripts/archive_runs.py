@@ -18,10 +18,10 @@ import json
 import sys
 from pathlib import Path
 
-from mood_cli.artifacts import atomic_write, copy_file
-from mood_cli.datasets import load_dataset
-from mood_cli.errors import script_exit
-from mood_cli.reporting import read_json_object
+from mood_cli.core.artifacts import atomic_write, copy_file
+from mood_cli.core.errors import exit_code
+from mood_cli.data.datasets import load_dataset
+from mood_cli.stages.report import read_json_object
 
 __all__ = ["archive", "LOGS"]
 
@@ -61,7 +61,7 @@ def main(argv: list[str]) -> int:
     if len(argv) != 2:
         print("usage: python scripts/archive_runs.py EXPERIMENT_ROOT ARCHIVE", file=sys.stderr)
         return 2
-    return script_exit(lambda: f"archived {len(archive(*argv))} finished stages from {argv[0]} into {argv[1]}")
+    return exit_code(lambda: print(f"archived {len(archive(*argv))} finished stages from {argv[0]} into {argv[1]}"))
 
 
 if __name__ == "__main__":

@@ -31,9 +31,9 @@ from pathlib import Path
 
 import yaml
 
-from mood_cli.artifacts import copy_file, sha256_file
-from mood_cli.errors import script_exit
-from mood_cli.runs import run_dir_for
+from mood_cli.core.artifacts import copy_file, sha256_file
+from mood_cli.core.errors import exit_code
+from mood_cli.core.runs import run_dir_for
 
 __all__ = ["pack", "unpack", "DATASETS"]
 
@@ -127,7 +127,7 @@ def main(argv: list[str]) -> int:
         print(usage, file=sys.stderr)
         return 2
     work = (lambda: pack(argv[1], argv[2], argv[3:])) if argv[0] == "pack" else (lambda: unpack(argv[1], argv[2]))
-    return script_exit(lambda: f"{argv[0]}ed {work()} files from {argv[1]} into {argv[2]}")
+    return exit_code(lambda: print(f"{argv[0]}ed {work()} files from {argv[1]} into {argv[2]}"))
 
 
 if __name__ == "__main__":

@@ -6,9 +6,9 @@ import shutil
 
 import pytest
 
-from mood_cli.datasets import load_dataset
-from mood_cli.errors import MoodError
-from mood_cli.reporting import run_grid_report
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import load_dataset
+from mood_cli.stages.report import run_grid_report
 from mood_cli.stages.split import SplitConfig, run_split
 from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
 

@@ -12,14 +12,15 @@ from gymnasium.utils.env_checker import check_env
 import mood_cli  # noqa: F401  (registers mood/World-v0)
 from mood_cli.agents.optidice import soft_chi2_conjugate
 from mood_cli.agents.ppo import gae
-from mood_cli.artifacts import load_checkpoint
-from mood_cli.errors import MoodError
-from mood_cli.rollouts import rollout
+from mood_cli.core.artifacts import load_checkpoint
+from mood_cli.core.errors import MoodError
+from mood_cli.envs.rollouts import rollout
+from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds.model_env import ModelEnv
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
 from mood_cli.stages.fit_mapper import FitMapperConfig, format_errors, run_fit_mapper
 from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
-from mood_cli.world_models import ModelEnv, world_from_checkpoint
 
 from .conftest import ROOT
 
@@ -123,8 +124,8 @@ def test_gae_bootstraps_on_truncation_but_not_on_termination():
 
 
 def _ppo_after_one_update(batch, **cfg):
+    from mood_cli.agents.policy import GaussianPolicy
     from mood_cli.agents.ppo import PPO, PPOConfig
-    from mood_cli.policies import GaussianPolicy
 
     torch.manual_seed(0)
     agent = PPO(GaussianPolicy(3, 1, [-1.0], [1.0]), PPOConfig(**cfg))
@@ -133,7 +134,7 @@ def _ppo_after_one_update(batch, **cfg):
 
 
 def test_ppo_ood_terminal_treats_an_ood_truncation_as_a_termination():
-    from mood_cli.rollouts import EpisodeBatch
+    from mood_cli.envs.rollouts import EpisodeBatch
 
     g = torch.Generator().manual_seed(0)
     T, N = 6, 4
@@ -182,7 +183,7 @@ def test_every_algorithm_in_every_world_on_inverted_pendulum(worlds, tmp_path, a
 
 
 def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
-    from mood_cli.reporting import run_grid_report
+    from mood_cli.stages.report import run_grid_report
 
     root = tmp_path / "exp"
     _train(root / "a", "crl", world=str(worlds["causal"]), algo="ppo", setting="ppo-low")
@@ -214,7 +215,7 @@ def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
     assert ("reinforce-low", "OptiDICE") not in {(r["setting"], r["method"]) for r in res.rows}
     assert "unfinished (1): c/optidice" in res.table_markdown
     # the plain report, given runs by name, still shows it but says its point is not final
-    from mood_cli.reporting import ReportConfig, run_report
+    from mood_cli.stages.report import ReportConfig, run_report
 
     folders = [str(root / "a" / "crl"), str(root / "c" / "optidice")]
     plain = run_report(ReportConfig(runs=folders, output=str(tmp_path / "plain")))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from mood_cli.datasets import load_dataset, save_dataset
+from mood_cli.data.datasets import load_dataset, save_dataset
 
 from .conftest import IP_GRAPH
 

@@ -2,8 +2,8 @@ import h5py
 import numpy as np
 import pytest
 
-from mood_cli.datasets import TransitionData, load_dataset, save_dataset
-from mood_cli.errors import MoodError
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import TransitionData, load_dataset, save_dataset
 from mood_cli.stages.split import SplitConfig, run_split
 
 

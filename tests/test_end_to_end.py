@@ -7,9 +7,9 @@ import sys
 import numpy as np
 import torch
 
-from mood_cli.artifacts import load_checkpoint
-from mood_cli.datasets import load_dataset
-from mood_cli.policies import GaussianPolicy
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.core.artifacts import load_checkpoint
+from mood_cli.data.datasets import load_dataset
 
 from .conftest import IP_GRAPH
 

@@ -10,13 +10,14 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from mood_cli import environments, grid
-from mood_cli.artifacts import load_checkpoint
-from mood_cli.cli import app
-from mood_cli.datasets import TransitionData, load_dataset, save_dataset
-from mood_cli.environments import RealEnv, env_facts, env_spec, make_env, terminated_by
-from mood_cli.errors import MoodError
-from mood_cli.evaluation import d4rl_score
+from mood_cli.agents.evaluation import d4rl_score
+from mood_cli.cli.app import app
+from mood_cli.core.artifacts import load_checkpoint
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import TransitionData, load_dataset, save_dataset
+from mood_cli.envs import grid, real
+from mood_cli.envs.real import RealEnv, env_facts, make_env
+from mood_cli.envs.specs import env_spec, terminated_by
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.split import SplitConfig, run_split
 
@@ -236,5 +237,5 @@ def test_halfcheetah_makes_no_mujoco_log_and_no_known_warning(tmp_path, monkeypa
 
 
 def test_other_mujoco_warnings_still_reach_stderr(capsys):
-    environments._mujoco_warning("Nan, Inf or huge value in QACC at DOF 0")
+    real._mujoco_warning("Nan, Inf or huge value in QACC at DOF 0")
     assert "MuJoCo warning: Nan, Inf or huge value in QACC" in capsys.readouterr().err

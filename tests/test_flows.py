@@ -1,7 +1,8 @@
 import torch
 
-from mood_cli.flows import TupleFlow, standardization
-from mood_cli.graphs import load_graph
+from mood_cli.graphs.format import load_graph
+from mood_cli.models.flows import TupleFlow
+from mood_cli.models.layers import standardization
 
 from .conftest import IP_GRAPH
 

@@ -7,9 +7,10 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from mood_cli.cli import app
-from mood_cli.graph_tools import check_graph, derive_graph
-from mood_cli.graphs import load_graph
+from mood_cli.cli.app import app
+from mood_cli.graphs.check import check_graph
+from mood_cli.graphs.derive import derive_graph
+from mood_cli.graphs.format import load_graph
 
 from .conftest import ROOT
 

@@ -3,8 +3,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mood_cli.errors import MoodError
-from mood_cli.graphs import CausalGraph, load_graph
+from mood_cli.core.errors import MoodError
+from mood_cli.graphs.format import CausalGraph, load_graph
 
 from .conftest import IP_GRAPH, ROOT
 

@@ -13,13 +13,13 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from mood_cli.cli import app
-from mood_cli.datasets import load_dataset
-from mood_cli.environments import env_facts
-from mood_cli.errors import MoodError
-from mood_cli.grid import GRID_ID, OBSTACLES, SIZE, move_of, next_cell, observation
-from mood_cli.grid_errors import cell_errors, grid_errors, next_cell_error, seen_unseen_means
-from mood_cli.world_models import WorldModel
+from mood_cli.cli.app import app
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import load_dataset
+from mood_cli.envs.grid import GRID_ID, OBSTACLES, SIZE, move_of, next_cell, observation
+from mood_cli.envs.real import env_facts
+from mood_cli.models.worlds.base import WorldModel
+from mood_cli.stages.grid_errors import cell_errors, grid_errors, next_cell_error, seen_unseen_means
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -73,7 +73,7 @@ def test_true_dynamics_have_zero_error_and_an_offset_its_size(grid_run):
 
 def test_shapes_obstacles_and_the_seen_unseen_split(grid_run):
     data = load_dataset(grid_run / "all.h5")
-    from mood_cli.grid_errors import _load_world
+    from mood_cli.stages.grid_errors import _load_world
 
     models = grid_errors([("CNF", _load_world("CNF", str(grid_run / "cnf.pt"))),
                           ("MLP", _load_world("MLP", str(grid_run / "mlp.pt")))], data)

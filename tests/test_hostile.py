@@ -11,10 +11,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from mood_cli.cli import app
-from mood_cli.datasets import load_dataset, save_dataset
-from mood_cli.errors import MoodError
-from mood_cli.graphs import CausalGraph, load_graph
+from mood_cli.cli.app import app
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import load_dataset, save_dataset
+from mood_cli.graphs.format import CausalGraph, load_graph
 
 from .conftest import IP_GRAPH
 

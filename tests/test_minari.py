@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from mood_cli.artifacts import sha256_file
-from mood_cli.datasets import TransitionData, load_dataset
-from mood_cli.errors import MoodError
+from mood_cli.core.artifacts import sha256_file
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
 
 from .conftest import IP_GRAPH

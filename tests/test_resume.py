@@ -97,7 +97,7 @@ def test_train_policy_resumes_to_the_same_result(ip_world, tmp_path):
 
 def test_resumed_clock_continues(tmp_path):
     """wall_s in metrics.csv and result.json adds up the segments instead of restarting at 0."""
-    from mood_cli.runs import RunDir
+    from mood_cli.core.runs import RunDir
 
     (tmp_path / "r").mkdir()
     (tmp_path / "r" / "metrics.csv").write_text("wall_s,epoch\n400.5,1\n1000.0,2\n1500.0,3\n")
@@ -114,7 +114,7 @@ def test_resumed_clock_continues(tmp_path):
 def test_resume_with_other_options_is_refused(ip_data, tmp_path):
     run = tmp_path / "f"
     run.mkdir()
-    from mood_cli.resume import save_resume
+    from mood_cli.core.resume import save_resume
     from mood_cli.stages.fit_flow import FitFlowConfig
 
     save_resume(run, vars(FitFlowConfig(str(ip_data), str(tmp_path / "f.pt"), str(IP_GRAPH), epochs=3)), {})
@@ -129,8 +129,8 @@ def test_resume_file_from_before_an_option_existed_still_matches(tmp_path):
 
     import pytest
 
-    from mood_cli.errors import MoodError
-    from mood_cli.resume import RESUME_FILE, load_resume
+    from mood_cli.core.errors import MoodError
+    from mood_cli.core.resume import RESUME_FILE, load_resume
     from mood_cli.stages.train_policy import TrainPolicyConfig
 
     cfg = asdict(TrainPolicyConfig(str(tmp_path / "p.pt"), env="InvertedPendulum-v5", algo="ppo"))

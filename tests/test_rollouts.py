@@ -3,9 +3,9 @@
 import numpy as np
 import torch
 
-from mood_cli.environments import RealEnv
-from mood_cli.policies import GaussianPolicy
-from mood_cli.rollouts import rollout
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.envs.real import RealEnv
+from mood_cli.envs.rollouts import rollout
 
 
 def _policy(env: RealEnv, seed: int = 0) -> GaussianPolicy:

@@ -2,10 +2,12 @@ import math
 
 import torch
 
-from mood_cli.artifacts import load_checkpoint
-from mood_cli.environments import terminated_by
-from mood_cli.rollouts import rollout
-from mood_cli.world_models import FlowWorld, ModelEnv, perturbed, world_from_checkpoint
+from mood_cli.core.artifacts import load_checkpoint
+from mood_cli.envs.rollouts import rollout
+from mood_cli.envs.specs import terminated_by
+from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds.flow import FlowWorld, perturbed
+from mood_cli.models.worlds.model_env import ModelEnv
 
 
 def test_perturbed_tuple_is_s_a_s_zero():

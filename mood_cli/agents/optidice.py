@@ -11,7 +11,7 @@ with :math:`f^*(y) = e^y - 1` for :math:`y < 0` and :math:`y^2/2 + y` otherwise;
 :math:`E[e_\nu | s, a]` so the weights depend on (s, a) only, and the policy is extracted by
 weighted behaviour cloning, :math:`\max_\pi E_D[w^*(s, a) \log \pi(a | s)]`.
 Observations are standardised, rewards standardised then scaled by 0.1, p0 is the
-data's episode start states (REFERENCE section 4).
+data's episode start states, as in the OptiDICE paper's official implementation.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ import torch
 from torch import Tensor
 from torch.nn import functional as F
 
-from ..datasets import TransitionData
-from ..flows import standardization
-from ..policies import GaussianPolicy, mlp
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.data.datasets import TransitionData
+from mood_cli.models.layers import mlp, standardization
 
 __all__ = ["OptiDICEConfig", "OptiDICE", "soft_chi2_conjugate"]
 

@@ -21,8 +21,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ..policies import GaussianPolicy, mlp
-from ..rollouts import EpisodeBatch
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.envs.rollouts import EpisodeBatch
+from mood_cli.models.layers import mlp
 
 __all__ = ["PPOConfig", "PPO", "gae"]
 

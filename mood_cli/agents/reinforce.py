@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ..policies import GaussianPolicy
-from ..rollouts import EpisodeBatch
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.envs.rollouts import EpisodeBatch
 
 __all__ = ["ReinforceConfig", "Reinforce", "discounted_returns"]
 

@@ -8,11 +8,11 @@ from typing import Any
 
 import torch
 
-from ..errors import MoodError
-from ..policies import GaussianPolicy
-from ..rollouts import BatchEnv, EpisodeBatch, rollout
-from .ppo import PPO, PPOConfig
-from .reinforce import Reinforce, ReinforceConfig
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.agents.ppo import PPO, PPOConfig
+from mood_cli.agents.reinforce import Reinforce, ReinforceConfig
+from mood_cli.core.errors import MoodError
+from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch, rollout
 
 __all__ = ["TrainLoop", "make_agent", "ALGOS", "episode_seed"]
 

@@ -16,14 +16,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..agents import TrainLoop, make_agent
-from ..artifacts import check_output_path, versions
-from ..datasets import TransitionData, save_dataset
-from ..environments import RealEnv, env_spec
-from ..errors import MoodError
-from ..grid import GRID_ID, exhaustive_transitions
-from ..rollouts import EpisodeBatch
-from ..runs import RunDir, progress, run_dir_for
+from mood_cli.agents import TrainLoop, make_agent
+from mood_cli.core.artifacts import check_output_path, versions
+from mood_cli.core.errors import MoodError
+from mood_cli.core.runs import RunDir, progress, run_dir_for
+from mood_cli.data.datasets import TransitionData, save_dataset
+from mood_cli.envs.grid import GRID_ID, exhaustive_transitions
+from mood_cli.envs.real import RealEnv
+from mood_cli.envs.rollouts import EpisodeBatch
+from mood_cli.envs.specs import env_spec
 
 __all__ = ["CollectConfig", "CollectResult", "run_collect"]
 

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 
 import torch
 
-from ..artifacts import atomic_write, load_checkpoint
-from ..environments import RealEnv, env_facts
-from ..errors import MoodError
-from ..evaluation import EvalResult, d4rl_score, evaluate_policy
-from ..policies import GaussianPolicy, UniformPolicy
+from mood_cli.agents.evaluation import EvalResult, d4rl_score, evaluate_policy
+from mood_cli.agents.policy import GaussianPolicy, UniformPolicy
+from mood_cli.core.artifacts import atomic_write, load_checkpoint
+from mood_cli.core.errors import MoodError
+from mood_cli.envs.real import RealEnv, env_facts
 
 __all__ = ["EvaluateConfig", "EvaluateResult", "run_evaluate"]
 

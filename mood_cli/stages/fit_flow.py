@@ -3,7 +3,7 @@
 Training minimises ``-log p(z + eps)`` over standardised tuples ``z`` with small
 Gaussian noise ``eps ~ N(0, noise^2)`` (default 0.05): near-deterministic dynamics
 otherwise make the density degenerate (the likelihood runs away and the inverse
-becomes useless, REFERENCE section 2). Adam's weight decay is the paper's weight
+becomes useless; docs/design.md has the measurement). Adam's weight decay is the paper's weight
 regularisation. Each epoch logs the clean train and held-out log-likelihood per tuple.
 """
 
@@ -14,14 +14,15 @@ from pathlib import Path
 
 import torch
 
-from ..artifacts import check_output_path, provenance, save_checkpoint
-from ..datasets import load_dataset
-from ..errors import MoodError
-from ..fitting import batched, fit, resolve_device
-from ..flows import TupleFlow, standardization
-from ..graphs import load_graph
-from ..resume import clear_resume, load_resume, save_resume
-from ..runs import RunDir, progress, run_dir_for
+from mood_cli.core.artifacts import check_output_path, provenance, save_checkpoint
+from mood_cli.core.errors import MoodError
+from mood_cli.core.fitting import batched, fit, resolve_device
+from mood_cli.core.resume import clear_resume, load_resume, save_resume
+from mood_cli.core.runs import RunDir, progress, run_dir_for
+from mood_cli.data.datasets import load_dataset
+from mood_cli.graphs.format import load_graph
+from mood_cli.models.flows import TupleFlow
+from mood_cli.models.layers import standardization
 
 __all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES"]
 

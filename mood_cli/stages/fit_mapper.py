@@ -19,17 +19,18 @@ from typing import Any
 
 import torch
 
-from ..artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint, sha256_file
-from ..datasets import TransitionData, load_dataset
-from ..environments import env_facts
-from ..errors import MoodError
-from ..fitting import batched, fit, resolve_device
-from ..flows import TupleFlow
-from ..mlp_world import MLPWorld, mlp_targets
-from ..mopo import ARCHITECTURES, MopoWorld, fit_ensemble
-from ..resume import clear_resume, load_resume, save_resume
-from ..runs import RunDir, progress, run_dir_for
-from ..world_models import FlowWorld, Mapper, WorldModel, perturbed, usable
+from mood_cli.core.artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint, sha256_file
+from mood_cli.core.errors import MoodError
+from mood_cli.core.fitting import batched, fit, resolve_device
+from mood_cli.core.resume import clear_resume, load_resume, save_resume
+from mood_cli.core.runs import RunDir, progress, run_dir_for
+from mood_cli.data.datasets import TransitionData, load_dataset
+from mood_cli.envs.real import env_facts
+from mood_cli.models.flows import TupleFlow
+from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.models.worlds.flow import FlowWorld, Mapper, perturbed
+from mood_cli.models.worlds.mlp import MLPWorld, mlp_targets
+from mood_cli.models.worlds.mopo import ARCHITECTURES, MopoWorld, fit_ensemble
 
 __all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors"]
 

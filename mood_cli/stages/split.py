@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..artifacts import check_output_path, provenance
-from ..datasets import TransitionData, load_dataset, save_dataset
-from ..errors import MoodError
-from ..grid import GRID_ID, state_index
+from mood_cli.core.artifacts import check_output_path, provenance
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import TransitionData, load_dataset, save_dataset
+from mood_cli.envs.grid import GRID_ID, state_index
 
 __all__ = ["SplitConfig", "SplitResult", "run_split", "parse_range", "state_rows", "QUALITIES"]
 

@@ -17,19 +17,20 @@ from typing import Any
 
 import torch
 
-from ..agents import ALGOS, TrainLoop, make_agent
-from ..agents.optidice import OptiDICE, OptiDICEConfig
-from ..artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint
-from ..datasets import load_dataset
-from ..environments import RealEnv, env_facts
-from ..errors import MoodError
-from ..evaluation import evaluate_policy
-from ..fitting import resolve_device
-from ..policies import GaussianPolicy
-from ..resume import clear_resume, load_resume, save_resume
-from ..rollouts import EpisodeBatch
-from ..runs import RunDir, progress, run_dir_for
-from ..world_models import ModelEnv, world_from_checkpoint
+from mood_cli.agents import ALGOS, TrainLoop, make_agent
+from mood_cli.agents.evaluation import evaluate_policy
+from mood_cli.agents.optidice import OptiDICE, OptiDICEConfig
+from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.core.artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint
+from mood_cli.core.errors import MoodError
+from mood_cli.core.fitting import resolve_device
+from mood_cli.core.resume import clear_resume, load_resume, save_resume
+from mood_cli.core.runs import RunDir, progress, run_dir_for
+from mood_cli.data.datasets import load_dataset
+from mood_cli.envs.real import RealEnv, env_facts
+from mood_cli.envs.rollouts import EpisodeBatch
+from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds.model_env import ModelEnv
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS"]
 

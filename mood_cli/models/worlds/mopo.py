@@ -23,10 +23,10 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from .errors import MoodError
-from .fitting import loop_state, restore_loop
-from .mlp_world import mlp_targets
-from .world_models import WORLD_KINDS, WorldModel
+from mood_cli.core.errors import MoodError
+from mood_cli.core.fitting import loop_state, restore_loop
+from mood_cli.models.worlds.base import WorldModel
+from mood_cli.models.worlds.mlp import mlp_targets
 
 __all__ = ["EnsembleLinear", "GaussianEnsemble", "MopoWorld", "fit_ensemble", "ARCHITECTURES"]
 
@@ -130,8 +130,6 @@ class MopoWorld(WorldModel):
         return world
 
 
-WORLD_KINDS["mopo"] = MopoWorld
-
 
 def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tensor, max_epochs: int,
                  batch_size: int, lr: float, weight_decay: float, seed: int,
@@ -143,7 +141,7 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
 
     Every ``every`` epochs ``checkpoint(state)`` receives the loop's state (the ensemble, its best
     weights and scores, the early-stopping count, the optimiser and the shuffling generator);
-    passing it back as ``restore`` continues exactly where it stopped, as :func:`mood_cli.fitting.fit`.
+    passing it back as ``restore`` continues exactly where it stopped, as :func:`mood_cli.core.fitting.fit`.
     """
     x_all = torch.cat([s, a], dim=1)
     y_all = mlp_targets(s, s_next, r)

@@ -1,20 +1,19 @@
-"""``mood graph``: check, draw and derive causal graphs (thin wrappers over :mod:`mood_cli.graph_tools`).
+"""``mood graph``: check, draw and derive causal graphs (thin wrappers over :mod:`mood_cli.graphs`).
 
-Bad input becomes one ``error:`` line and exit code 2 through the CLI's own ``_run``; the
+Bad input becomes one ``error:`` line and exit code 2 through :func:`~mood_cli.core.errors.guarded`; the
 heavy imports (torch, gymnasium, matplotlib) happen inside the commands so ``mood --help``
 stays fast.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, TypeVar
 
 import typer
 
-from .errors import MoodError
-from .runs import console
+from mood_cli.core.errors import MoodError, guarded
+from mood_cli.core.runs import console
 
 __all__ = ["graph_app"]
 
@@ -26,21 +25,14 @@ graph_app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_excep
 GraphArg = Annotated[Path, typer.Argument(help="Causal graph YAML (graphs/*.yaml or your own).")]
 
 
-def _guard(fn: Callable[[], T]) -> T:
-    """The CLI's ``_run`` (imported when called: :mod:`mood_cli.cli` imports this module)."""
-    from .cli import _run
-
-    return _run(fn)
-
-
 @graph_app.command("check")
 def check(
     graph: GraphArg,
     env: Annotated[str | None, typer.Option(help="Env id to check against (default: the graph's env:).")] = None,
 ) -> None:
     """Validate a graph against an env and print its nodes, edges and DAG generations."""
-    from .graph_tools import check_graph, format_check
-    from .graphs import load_graph
+    from mood_cli.graphs.check import check_graph, format_check
+    from mood_cli.graphs.format import load_graph
 
     def go():
         g = load_graph(graph)
@@ -49,7 +41,7 @@ def check(
             raise MoodError(f"graph {graph} names no env: pass --env ENV (e.g. --env Hopper-v5)")
         return check_graph(g, env_id)
 
-    res = _guard(go)
+    res = guarded(go)
     for w in res.warnings:
         console.print(f"[bold yellow]warning:[/] {w}", highlight=False, markup=True, soft_wrap=True)
     for line in format_check(res):
@@ -63,11 +55,11 @@ def show(
                                                                       "<graph name>.png here).")] = None,
 ) -> None:
     """Draw a graph's adjacency as a labelled heat map (children by row, parents by column) in a PNG."""
-    from .graph_tools import draw_graph
-    from .graphs import load_graph
+    from mood_cli.graphs.draw import draw_graph
+    from mood_cli.graphs.format import load_graph
 
     out = output or Path(graph.with_suffix(".png").name)
-    _guard(lambda: draw_graph(load_graph(graph), out))
+    guarded(lambda: draw_graph(load_graph(graph), out))
     typer.echo(f"wrote {out}")
 
 
@@ -80,9 +72,9 @@ def derive(
     = 0.1,
 ) -> None:
     """Write a starting causal graph for a MuJoCo env, derived from its compiled model."""
-    from .graph_tools import write_derived
+    from mood_cli.graphs.derive import write_derived
 
-    derived = _guard(lambda: write_derived(env, output, threshold))
+    derived = guarded(lambda: write_derived(env, output, threshold))
     g = derived.graph
     typer.echo(f"wrote {output}: {len(g.variables)} variables, {len(g.edges)} edges, "
                f"{len(g.generations())} generations; check it with `mood graph check {output}`")

@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .environments import RealEnv, env_spec
-from .rollouts import Policy, rollout
+from mood_cli.envs.real import RealEnv
+from mood_cli.envs.rollouts import Policy, rollout
+from mood_cli.envs.specs import env_spec
 
 __all__ = ["EvalResult", "evaluate_policy", "d4rl_score", "EVAL_SEED"]
 

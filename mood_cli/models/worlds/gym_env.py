@@ -22,8 +22,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from .artifacts import load_checkpoint
-from .world_models import ModelEnv, world_from_checkpoint
+from mood_cli.core.artifacts import load_checkpoint
+from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds.model_env import ModelEnv
 
 __all__ = ["WorldEnv", "ENV_ID"]
 
@@ -65,8 +66,3 @@ class WorldEnv(gym.Env):
         info = {"ood": bool(res.ood[0]), "log_p": float(res.log_p[0])}
         return (res.obs[0].cpu().numpy().astype(np.float32), float(res.reward[0]), bool(res.terminated[0]),
                 truncated, info)
-
-
-def register() -> None:
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="mood_cli.world_env:WorldEnv")

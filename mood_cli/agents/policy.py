@@ -8,36 +8,15 @@ acts alone (:meth:`GaussianPolicy.from_checkpoint`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
 import torch
 from torch import Tensor, nn
 
-__all__ = ["RunningNorm", "GaussianPolicy", "UniformPolicy", "mlp", "ACTIVATIONS"]
+from mood_cli.models.layers import mlp
 
-ACTIVATIONS: dict[str, type[nn.Module]] = {
-    "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU, "silu": nn.SiLU,
-}
-
-
-def mlp(inp: int, out: int, hidden: Sequence[int], activation: str = "tanh",
-        out_gain: float | None = None) -> nn.Sequential:
-    """A plain MLP; with ``out_gain`` the layers get orthogonal init (CleanRL style)."""
-    act = ACTIVATIONS[activation]
-    layers: list[nn.Module] = []
-    sizes = [inp, *hidden]
-    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-        layers += [nn.Linear(a, b), act()]
-    layers.append(nn.Linear(sizes[-1], out))
-    if out_gain is not None:
-        linears = [m for m in layers if isinstance(m, nn.Linear)]
-        for lin in linears:
-            nn.init.orthogonal_(lin.weight, gain=math.sqrt(2) if lin is not linears[-1] else out_gain)
-            nn.init.zeros_(lin.bias)
-    return nn.Sequential(*layers)
-
+__all__ = ["RunningNorm", "GaussianPolicy", "UniformPolicy"]
 
 class RunningNorm(nn.Module):
     """Running mean and variance (Chan et al. parallel update), applied as ``(x - mu) / sigma``."""
@@ -137,4 +116,3 @@ class UniformPolicy(nn.Module):
 
     def to_env(self, raw: Tensor) -> Tensor:
         return self.low + (raw + 1.0) * 0.5 * (self.high - self.low)
-

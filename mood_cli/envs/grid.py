@@ -34,7 +34,7 @@ import numpy as np
 __all__ = [
     "GRID_ID", "SIZE", "START", "GOAL", "LEFT", "DOWN", "RIGHT", "UP", "MOVES", "MOVE_ACTIONS", "LAYOUT",
     "OBSTACLES", "MAX_STEPS", "STATE_NAMES", "ACTION_NAMES", "TERMINATION", "Grid15x15Env", "move_of",
-    "next_cell", "observation", "free_cells", "state_index", "exhaustive_transitions", "register",
+    "next_cell", "observation", "free_cells", "state_index", "exhaustive_transitions",
 ]
 
 GRID_ID = "mood/Grid15x15-v0"
@@ -137,12 +137,6 @@ class Grid15x15Env(gym.Env):
         r, c = divmod(self.cell, SIZE)
         rows[r][c] = "A"
         return "\n".join("".join(row) for row in rows)
-
-
-def register() -> None:
-    """Register :data:`GRID_ID` with gymnasium (idempotent); ``import mood_cli`` calls it."""
-    if GRID_ID not in gym.registry:
-        gym.register(id=GRID_ID, entry_point="mood_cli.grid:Grid15x15Env", max_episode_steps=MAX_STEPS)
 
 
 def exhaustive_transitions() -> dict[str, np.ndarray]:

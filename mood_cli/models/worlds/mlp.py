@@ -14,8 +14,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from .policies import mlp
-from .world_models import WORLD_KINDS, WorldModel
+from mood_cli.models.layers import mlp
+from mood_cli.models.worlds.base import WorldModel
 
 __all__ = ["MLPWorld", "mlp_targets"]
 
@@ -56,5 +56,3 @@ class MLPWorld(WorldModel):
         world.load_state_dict(blob["mlp_state"])
         return world
 
-
-WORLD_KINDS["mlp"] = MLPWorld

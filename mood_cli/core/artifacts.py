@@ -22,10 +22,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import torch
-
-from . import __version__
-from .errors import MoodError
+from mood_cli._version import __version__
+from mood_cli.core.errors import MoodError
 
 __all__ = [
     "FORMAT",
@@ -111,6 +109,7 @@ def versions() -> dict[str, str]:
     import h5py
     import mujoco
     import numpy
+    import torch  # imported here: `mood --help` must not pay for torch
     import zuko
 
     return {k: str(v) for k, v in {
@@ -150,6 +149,8 @@ def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> Path:
 
 def save_checkpoint(path: str | Path, kind: str, payload: dict[str, Any]) -> Path:
     """Write ``payload`` as a mood checkpoint of the given kind (flow, world, policy), atomically."""
+    import torch  # imported here: `mood --help` must not pay for torch
+
     _check_finite(payload, kind)
     blob = {"format": FORMAT, "kind": kind, **payload}
     with atomic_write(path) as tmp:
@@ -158,6 +159,8 @@ def save_checkpoint(path: str | Path, kind: str, payload: dict[str, Any]) -> Pat
 
 
 def _check_finite(obj: Any, kind: str) -> None:
+    import torch  # imported here: `mood --help` must not pay for torch
+
     if isinstance(obj, torch.Tensor):
         if obj.is_floating_point() and not torch.isfinite(obj).all():
             raise MoodError(f"refusing to write a {kind} checkpoint with NaN or inf weights: "
@@ -172,6 +175,8 @@ def _check_finite(obj: Any, kind: str) -> None:
 
 def load_checkpoint(path: str | Path, kind: str | tuple[str, ...]) -> dict[str, Any]:
     """Load a mood checkpoint safely and check that it is of the expected kind."""
+    import torch  # imported here: `mood --help` must not pay for torch
+
     path = Path(path)
     kinds = (kind,) if isinstance(kind, str) else kind
     if not path.is_file():

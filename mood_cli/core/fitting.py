@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterable
 import torch
 from torch import Tensor
 
-from .errors import MoodError
+from mood_cli.core.errors import MoodError
 
 __all__ = ["fit", "resolve_device", "batched", "loop_state", "restore_loop"]
 

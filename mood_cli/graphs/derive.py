@@ -30,81 +30,25 @@ from __future__ import annotations
 
 import re
 import textwrap
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-from .artifacts import atomic_write
-from .environments import env_facts, env_spec, make_env
-from .errors import MoodError
-from .graphs import REWARD, CausalGraph, next_name
+from mood_cli.core.artifacts import atomic_write
+from mood_cli.core.errors import MoodError
+from mood_cli.envs.real import make_env
+from mood_cli.envs.specs import env_spec
+from mood_cli.graphs.format import REWARD, CausalGraph, next_name
 
 __all__ = [
-    "GraphCheck", "check_graph", "format_check", "RewardTerms", "REWARD_TERMS", "EdgeGroup", "DerivedGraph",
-    "derive_graph", "derived_yaml", "write_derived", "draw_graph", "inverse_inertia_coupling",
-    "DEFAULT_THRESHOLD",
+    "DEFAULT_THRESHOLD", "RewardTerms", "EdgeGroup", "DerivedGraph", "inverse_inertia_coupling", "derive_graph",
+    "derived_yaml", "write_derived",
 ]
 
 DEFAULT_THRESHOLD = 0.1  # normalised inverse inertia above which two joints of different branches are coupled
-
-
-@dataclass
-class GraphCheck:
-    """The outcome of :func:`check_graph`: a valid graph's summary and any warnings."""
-
-    source: str
-    env_id: str
-    nodes: int
-    edges: int
-    blocks: dict[str, int]
-    generations: list[list[str]]
-    warnings: list[str] = field(default_factory=list)
-
-
-def _name_warnings(kind: str, have: tuple[str, ...], want: list[str], env_id: str) -> list[str]:
-    diff = [(i, h, w) for i, (h, w) in enumerate(zip(have, want, strict=True)) if h != w]
-    if not diff:
-        return []
-    shown = ", ".join(f"{i}: '{h}' (env: '{w}')" for i, h, w in diff[:4])
-    more = f" and {len(diff) - 4} more" if len(diff) > 4 else ""
-    return [f"{len(diff)} {kind} name(s) differ from {env_id}'s observation layout ({shown}{more}); the "
-            "dimensions match so the graph is usable, but check that each name sits at the right index"]
-
-
-def check_graph(graph: CausalGraph, env_id: str) -> GraphCheck:
-    """Validate ``graph`` against ``env_id``; raise :class:`MoodError` if it cannot be used there.
-
-    Acyclicity, known names and time order are checked when the graph is built; here the
-    dimensions must match the env's (an error), names that differ from the env's layout
-    and variables with no edge at all are warnings.
-    """
-    facts = env_facts(env_id)
-    graph.check_dims(facts["obs_dim"], facts["act_dim"], env_id)
-    warnings: list[str] = []
-    if graph.env and graph.env != env_id:
-        warnings.append(f"the graph says env: {graph.env} but is checked against {env_id}")
-    warnings += _name_warnings("state", graph.state, facts["state_names"], env_id)
-    warnings += _name_warnings("action", graph.action, facts["action_names"], env_id)
-    isolated = graph.isolated()
-    if isolated:
-        warnings.append(f"isolated variable(s) {', '.join(isolated)}: no parents and no children, so the flow "
-                        "models each as independent of everything; add the edges the physics implies")
-    n, m = len(graph.state), len(graph.action)
-    return GraphCheck(graph.source, env_id, len(graph.variables), len(graph.edges),
-                      {"state": n, "action": m, "next state": n, "reward": 1}, graph.generations(), warnings)
-
-
-def format_check(res: GraphCheck) -> list[str]:
-    """The summary lines ``mood graph check`` prints."""
-    blocks = ", ".join(f"{v} {k}" for k, v in res.blocks.items())
-    lines = [f"{res.source}: valid causal graph for {res.env_id}",
-             f"  nodes {res.nodes} ({blocks}), edges {res.edges}",
-             f"  generations {len(res.generations)} (sequential passes of each flow layer's inverse):"]
-    lines += [f"    {i + 1}: {', '.join(gen)}" for i, gen in enumerate(res.generations)]
-    return lines
 
 
 @dataclass(frozen=True)
@@ -399,74 +343,3 @@ def write_derived(env_id: str, output: str | Path, threshold: float = DEFAULT_TH
     with atomic_write(output) as tmp:
         tmp.write_text(text)
     return derived
-
-
-_BLOCK_COLORS = {"s": "#1f77b4", "a": "#d62728", "s'": "#2ca02c", "r": "#9467bd"}
-
-
-def draw_graph(graph: CausalGraph, output: str | Path, title: str | None = None) -> Path:
-    """Draw the adjacency (rows: children, columns: parents) as a PNG, written atomically.
-
-    The four blocks s, a, s', r are separated by lines and named on both axes; an edge is a
-    cell coloured by its parent's block, the diagonal the flow adds is marked light grey, and
-    the generation of each child is printed at the right.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
-
-    output = Path(output)
-    if output.suffix.lower() != ".png":
-        raise MoodError(f"output {output} must end in .png: `mood graph show` writes a PNG image")
-    if output.is_dir():
-        raise MoodError(f"output {output} is a folder: pass a file path with -o, e.g. graph.png")
-    names = graph.variables
-    D, n, m = len(names), len(graph.state), len(graph.action)
-    bounds = [0, n, n + m, 2 * n + m, D]
-    block_of = np.repeat(np.arange(4), np.diff(bounds))
-    A = graph.adjacency().numpy()
-    img = np.zeros((D, D))
-    img[np.eye(D, dtype=bool)] = 1
-    rows, cols = np.nonzero(A & ~np.eye(D, dtype=bool))
-    img[rows, cols] = 2 + block_of[cols]
-    cmap = ListedColormap(["white", "#e6e6e6", *_BLOCK_COLORS.values()])
-    gen = {v: i + 1 for i, g in enumerate(graph.generations()) for v in g}
-    size = max(6.5, 0.22 * D + 2.5)
-    fig, ax = plt.subplots(figsize=(size + 1.2, size + 0.8))
-    ax.imshow(img, cmap=cmap, vmin=-0.5, vmax=5.5, interpolation="nearest")
-    fs = 9 if D <= 20 else 7
-    ax.set_xticks(range(D), names, rotation=90, fontsize=fs)
-    ax.set_yticks(range(D), names, fontsize=fs)
-    ax.set_xticks(np.arange(-0.5, D, 1), minor=True)
-    ax.set_yticks(np.arange(-0.5, D, 1), minor=True)
-    ax.grid(which="minor", color="#f2f2f2", linewidth=0.5)
-    ax.tick_params(which="minor", length=0)
-    for b in bounds[1:-1]:
-        ax.axhline(b - 0.5, color="black", linewidth=1.2)
-        ax.axvline(b - 0.5, color="black", linewidth=1.2)
-    labels = ["s (state)", "a (action)", "s' (next state)", "r (reward)"]
-    for (lo, hi), lab, color in zip(zip(bounds[:-1], bounds[1:], strict=True), labels, _BLOCK_COLORS.values(),
-                                    strict=True):
-        mid, wide = (lo + hi - 1) / 2, hi - lo >= 0.08 * len(lab) * fs
-        ax.text(mid, -1.0, lab if wide else lab.split(" ")[0], ha="center", va="bottom", fontsize=fs + 1,
-                fontweight="bold", color=color)
-        ax.text(D + 1.6, mid, lab, ha="left", va="center", fontsize=fs + 1, fontweight="bold", color=color,
-                rotation=90 if wide else 0)
-    for i, v in enumerate(names):
-        ax.text(D - 0.3, i, f"g{gen[v]}", ha="left", va="center", fontsize=fs - 1, color="#555555")
-    ax.set_xlim(-0.5, D + 1.5)
-    ax.set_ylim(D - 0.5, -2.5)
-    ax.spines[["top", "right"]].set_visible(False)
-    ax.set_xlabel("parent (cause)", fontsize=fs + 1)
-    ax.set_ylabel("child (effect)", fontsize=fs + 1)
-    head = title or f"{Path(graph.source).name}" + (f" ({graph.env})" if graph.env else "")
-    ax.set_title(f"{head}: {D} variables, {len(graph.edges)} edges, {len(graph.generations())} generations\n"
-                 "row = child, column = parent; a cell's colour is its parent's block; grey: the diagonal "
-                 "every flow layer keeps; gN: the child's generation", fontsize=fs + 1, wrap=True)
-    fig.tight_layout()
-    with atomic_write(output) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
-    return output

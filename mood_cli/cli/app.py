@@ -1,21 +1,21 @@
 """The ``mood`` command line: thin wrappers that parse options into a stage config and call it.
 
 Every stage is a pure function in :mod:`mood_cli.stages`; a :class:`MoodError` becomes one
-line on stderr and exit code 2 (bad input), with no traceback and no output file.
+line on stderr and exit code 2 (bad input) through :func:`~mood_cli.core.errors.guarded`, with no
+traceback and no output file.
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
 
-from .errors import MoodError
-from .graph_cli import graph_app
-from .runs import console
+from mood_cli.cli.graph import graph_app
+from mood_cli.core.errors import MoodError, guarded
+from mood_cli.core.runs import console
 
 __all__ = ["app", "main"]
 
@@ -35,14 +35,6 @@ Lr = Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")]
 WeightDecay = Annotated[float, typer.Option(help="L2 weight regularisation.")]
 BatchSize = Annotated[int, typer.Option(help="Minibatch size.")]
 CheckpointEvery = Annotated[int, typer.Option(help="Write resume.pt every N epochs (0: never).")]
-
-
-def _run(fn: Callable[[], T]) -> T:
-    try:
-        return fn()
-    except MoodError as exc:
-        console.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True, soft_wrap=True)
-        raise typer.Exit(2) from None
 
 
 def _hidden(text: str) -> tuple[int, ...]:
@@ -77,8 +69,8 @@ def collect(
     quiet: Quiet = False,
 ) -> None:
     """Record every transition of a REINFORCE agent learning online in the real env (HDF5)."""
-    from .stages.collect import CollectConfig, run_collect
-    res = _run(lambda: run_collect(CollectConfig(env, episodes, str(output), seed, lr, batch_episodes=batch_episodes,
+    from mood_cli.stages.collect import CollectConfig, run_collect
+    res = guarded(lambda: run_collect(CollectConfig(env, episodes, str(output), seed, lr, batch_episodes=batch_episodes,
                                                  episodes_per_update=episodes_per_update, quiet=quiet,
                                                  exhaustive=exhaustive)))
     console.print(f"wrote {res.output}: {res.transitions} transitions, {res.episodes} episodes; mean return "
@@ -100,8 +92,8 @@ def split(
     seed: Seed = 0,
 ) -> None:
     """Select an episode range (or a state range) of a data set, deterministically from the seed."""
-    from .stages.split import SplitConfig, run_split
-    res = _run(lambda: run_split(SplitConfig(str(data), str(output), quality, episodes, max_rows, seed,
+    from mood_cli.stages.split import SplitConfig, run_split
+    res = guarded(lambda: run_split(SplitConfig(str(data), str(output), quality, episodes, max_rows, seed,
                                              states=states)))
     console.print(f"wrote {res.output}: {res.transitions} transitions from {res.episodes} episodes; "
                   f"top-10% episode return {res.top10_return:z.1f}")
@@ -129,7 +121,7 @@ def fit_flow(
     resume: Resume = False,
 ) -> None:
     """Fit the causal normalizing flow F to the (s, a, s', r) tuples of a data set."""
-    from .stages.fit_flow import FitFlowConfig, run_fit_flow
+    from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
 
     def go() -> Any:
         if (graph is not None) == no_graph:
@@ -138,7 +130,7 @@ def fit_flow(
                                           transforms, _hidden(hidden), "elu", lr, weight_decay, batch_size,
                                           noise, holdout, seed, device, quiet, checkpoint_every=checkpoint_every,
                                           resume=resume))
-    res = _run(go)
+    res = guarded(go)
     console.print(f"wrote {res.output}: log-likelihood per tuple train {res.train_loglik:.3f}, held-out "
                   f"{res.holdout_loglik:.3f}; inverse passes per layer {res.passes}")
 
@@ -167,8 +159,8 @@ def fit_mapper(
     resume: Resume = False,
 ) -> None:
     """Fit a world model (the flow's base-space mapper G, or the MLP / MOPO baseline) and write it."""
-    from .stages.fit_mapper import FitMapperConfig, format_errors, run_fit_mapper
-    res = _run(lambda: run_fit_mapper(FitMapperConfig(
+    from mood_cli.stages.fit_mapper import FitMapperConfig, format_errors, run_fit_mapper
+    res = guarded(lambda: run_fit_mapper(FitMapperConfig(
         str(data), str(output), str(flow) if flow else None, kind, str(test) if test else None, epochs,
         _hidden(hidden), "leaky_relu", lr, weight_decay, batch_size, logp_quantile, mopo_arch, mopo_penalty,
         seed=seed, device=device, quiet=quiet, checkpoint_every=checkpoint_every, resume=resume)))
@@ -206,8 +198,8 @@ def train_policy(
     resume: Resume = False,
 ) -> None:
     """Train a policy inside a world model, online in the real env, or with OptiDICE from the data."""
-    from .stages.train_policy import TrainPolicyConfig, run_train_policy
-    res = _run(lambda: run_train_policy(TrainPolicyConfig(
+    from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
+    res = guarded(lambda: run_train_policy(TrainPolicyConfig(
         str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
         batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume,
         setting, ood_bootstrap)))
@@ -229,8 +221,8 @@ def evaluate(
 
     On Hopper, Walker2d and HalfCheetah the D4RL-normalised score is printed too (and written to --json).
     """
-    from .stages.evaluate import EvaluateConfig, run_evaluate
-    out = _run(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
+    from mood_cli.stages.evaluate import EvaluateConfig, run_evaluate
+    out = guarded(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
                                                    random, stochastic, str(json_out) if json_out else None)))
     res, score = out.eval, out.d4rl
     normalised = f"; D4RL-normalised score {score[0]:z.1f} +- {score[1]:z.1f}" if score else ""
@@ -250,11 +242,11 @@ def report(
                                                    "run in runs.csv.")] = None,
 ) -> None:
     """Aggregate runs into a results table (Markdown, CSV) and learning curves (PNG)."""
-    from .reporting import ReportConfig, run_grid_report, run_report
+    from mood_cli.stages.report import ReportConfig, run_grid_report, run_report
     if grid is not None:
-        res = _run(lambda: run_grid_report(str(grid), str(output)))
+        res = guarded(lambda: run_grid_report(str(grid), str(output)))
     else:
-        res = _run(lambda: run_report(ReportConfig([str(r) for r in runs or []], str(output),
+        res = guarded(lambda: run_report(ReportConfig([str(r) for r in runs or []], str(output),
                                                    str(data) if data else None, random_episodes)))
     typer.echo(res.table_markdown)
     per_run = f", {res.runs_path} (one row per run)" if res.runs_path else ""
@@ -271,8 +263,8 @@ def grid_errors(
                                                       "--world).")] = None,
 ) -> None:
     """The paper's grid experiment: L1 next-cell error per state and action (heatmaps, seen/unseen means)."""
-    from .grid_errors import GridErrorsConfig, parse_world_spec, run_grid_errors
-    res = _run(lambda: run_grid_errors(GridErrorsConfig([parse_world_spec(w) for w in world], str(data),
+    from mood_cli.stages.grid_errors import GridErrorsConfig, parse_world_spec, run_grid_errors
+    res = guarded(lambda: run_grid_errors(GridErrorsConfig([parse_world_spec(w) for w in world], str(data),
                                                         str(output), baseline)))
     typer.echo(res.table_markdown)
     typer.echo(f"wrote {res.table_path}, {res.csv_path}, {res.pairs_csv_path} and {res.plot_path}")

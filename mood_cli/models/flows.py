@@ -29,9 +29,9 @@ import zuko
 from torch import Tensor, nn
 from zuko.flows.autoregressive import MaskedAutoregressiveTransform
 
-from .policies import ACTIVATIONS
+from mood_cli.models.layers import ACTIVATIONS
 
-__all__ = ["TupleFlow", "standardization"]
+__all__ = ["TupleFlow"]
 
 _LOG_SLOPE = abs(math.log(1e-3))  # zuko MonotonicAffineTransform's default minimum slope
 Made = list[tuple[Tensor, Tensor, nn.Module | None]]  # one layer's MADE: (W * mask, b, activation) per linear
@@ -191,11 +191,3 @@ class TupleFlow(nn.Module):
         flow = cls(adjacency=blob.get("adjacency"), **cfg)
         flow.load_state_dict(blob["flow_state"])
         return flow
-
-
-def standardization(x: Tensor) -> tuple[Tensor, Tensor]:
-    """Per-feature mean and std; a constant feature gets std 1 (it stays constant, not inf)."""
-    mean, std = x.mean(0), x.std(0)
-    std = torch.where(std > 1e-6 * (1 + mean.abs()), std, torch.ones_like(std))
-    return mean, std
-

@@ -31,7 +31,7 @@ from typing import Any
 import torch
 import yaml
 
-from .errors import MoodError
+from mood_cli.core.errors import MoodError
 
 __all__ = ["CausalGraph", "load_graph", "REWARD", "next_name"]
 

@@ -1,18 +1,8 @@
-"""The real environments: per-env facts (variable names, termination rules) and a batch of gym envs.
-
-A termination rule is data, not code, so that it can travel inside a world checkpoint::
-
-    [{"dims": [1], "low": -0.2, "high": 0.2}]      # InvertedPendulum-v5: |angle| <= 0.2
-
-An episode terminates when the next state is non-finite or any listed dimension leaves
-its [low, high] range (the gymnasium v5 rules of REFERENCE section 3).
-"""
+"""The real environments: ``gymnasium.make`` with clear errors, an env's facts as data, and a batch of envs."""
 
 from __future__ import annotations
 
-import math
 import sys
-from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -21,83 +11,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from . import grid
-from .errors import MoodError
-from .rollouts import StepResult
+from mood_cli.core.errors import MoodError
+from mood_cli.envs.rollouts import StepResult
+from mood_cli.envs.specs import env_spec
 
-__all__ = ["EnvSpec", "ENV_SPECS", "env_spec", "make_env", "RealEnv", "terminated_by", "env_facts"]
-
-INF = math.inf
-
-
-@dataclass(frozen=True)
-class EnvSpec:
-    """What mood knows about an environment beyond its gymnasium spaces."""
-
-    state: tuple[str, ...]
-    action: tuple[str, ...]
-    termination: tuple[dict[str, Any], ...] = field(default_factory=tuple)
-    max_steps: int = 1000
-    #: D4RL's reference returns (random, expert) of the -v2 env, for the normalised score
-    d4rl_reference: tuple[float, float] | None = None
-
-
-def _joints(prefix: str, names: tuple[str, ...]) -> tuple[str, ...]:
-    return tuple(f"{prefix}{n}" for n in names)
-
-
-_HOPPER_J = ("thigh", "leg", "foot")
-_WALKER_J = ("thigh_right", "leg_right", "foot_right", "thigh_left", "leg_left", "foot_left")
-_CHEETAH_J = ("bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
-
-ENV_SPECS: dict[str, EnvSpec] = {
-    "InvertedPendulum-v5": EnvSpec(
-        state=("cart_x", "pole_angle", "cart_vel", "pole_angvel"),
-        action=("force",),
-        termination=({"dims": [1], "low": -0.2, "high": 0.2},),
-    ),
-    "Hopper-v5": EnvSpec(
-        state=("z", "pitch", *_HOPPER_J, "vx", "vz", "vpitch", *_joints("v", _HOPPER_J)),
-        action=_joints("a_", _HOPPER_J),
-        termination=(
-            {"dims": [0], "low": 0.7, "high": INF},
-            {"dims": [1], "low": -0.2, "high": 0.2},
-            {"dims": list(range(1, 11)), "low": -100.0, "high": 100.0},
-        ),
-        d4rl_reference=(-20.272305, 3234.3),
-    ),
-    "Walker2d-v5": EnvSpec(
-        state=("z", "pitch", *_WALKER_J, "vx", "vz", "vpitch", *_joints("v", _WALKER_J)),
-        action=_joints("a_", _WALKER_J),
-        termination=({"dims": [0], "low": 0.8, "high": 2.0}, {"dims": [1], "low": -1.0, "high": 1.0}),
-        d4rl_reference=(1.629008, 4592.3),
-    ),
-    "HalfCheetah-v5": EnvSpec(
-        state=("z", "pitch", *_CHEETAH_J, "vx", "vz", "vpitch", *_joints("v", _CHEETAH_J)),
-        action=_joints("a_", _CHEETAH_J),
-        termination=(),
-        d4rl_reference=(-280.178953, 12135.0),
-    ),
-    grid.GRID_ID: EnvSpec(state=grid.STATE_NAMES, action=grid.ACTION_NAMES, termination=grid.TERMINATION,
-                          max_steps=grid.MAX_STEPS),  # terminated at the goal: cell > 223.5
-}
-
-
-def env_spec(env_id: str) -> EnvSpec:
-    """The :class:`EnvSpec` of a supported env, or a clear error naming the supported ones."""
-    if env_id not in ENV_SPECS:
-        raise MoodError(f"unknown env id '{env_id}': mood supports {', '.join(ENV_SPECS)}")
-    return ENV_SPECS[env_id]
-
-
-def terminated_by(rule: list[dict[str, Any]] | tuple[dict[str, Any], ...], next_obs: Tensor) -> Tensor:
-    """Apply a termination rule to a batch of next states (B, |s|) -> (B,) bool."""
-    done = ~torch.isfinite(next_obs).all(dim=-1)
-    for cond in rule:
-        x = next_obs[..., list(cond["dims"])]
-        done |= ((x < cond["low"]) | (x > cond["high"])).any(dim=-1)
-    return done
-
+__all__ = ["KNOWN_MUJOCO_WARNINGS", "make_env", "env_facts", "RealEnv"]
 
 #: MuJoCo warnings that say nothing to a mood user: gymnasium's own half_cheetah.xml uses the
 #: ``settotalmass`` attribute that MuJoCo 4 deprecates, once per env instance.
@@ -156,13 +74,13 @@ def env_facts(env_id: str) -> dict[str, Any]:
 
 
 class RealEnv:
-    """A batch of independent gymnasium envs behind the :class:`~mood_cli.rollouts.BatchEnv` protocol.
+    """A batch of independent gymnasium envs behind the :class:`~mood_cli.envs.rollouts.BatchEnv` protocol.
 
     Each episode of a batch runs in its own env instance and is stepped only while alive,
     so there is no autoreset to get wrong: a finished env just stops being stepped. The
     instances are the unwrapped envs (gymnasium's checker and order wrappers cost a third of a
     step); the time limit, the one wrapper that changes results, is applied by
-    :func:`~mood_cli.rollouts.rollout` at ``max_steps``.
+    :func:`~mood_cli.envs.rollouts.rollout` at ``max_steps``.
     """
 
     def __init__(self, env_id: str, num_envs: int = 1) -> None:

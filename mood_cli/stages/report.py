@@ -11,19 +11,20 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from .artifacts import atomic_write, write_csv
-from .errors import MoodError
+from mood_cli.core.artifacts import atomic_write, write_csv
+from mood_cli.core.errors import MoodError
+from mood_cli.core.stats import mean_se
+from mood_cli.paper import COLORS, METHODS, PAPER, PAPER_ENVS, SETTINGS
 
-__all__ = ["ReportConfig", "ReportResult", "run_report", "run_grid_report", "read_run", "finished", "mean_se",
-           "read_json_object", "PAPER"]
-
+__all__ = [
+    "ReportConfig", "ReportResult", "finished", "read_run", "run_report", "run_grid_report", "read_json_object",
+]
 
 @dataclass
 class ReportConfig:
@@ -41,13 +42,6 @@ class ReportResult:
     plot_path: Path
     rows: list[dict]
     runs_path: Path | None = None  # the grid report's one row per counted run (runs.csv)
-
-
-def mean_se(xs: list[float]) -> tuple[float, float]:
-    m = sum(xs) / len(xs)
-    if len(xs) < 2:
-        return m, 0.0
-    return m, math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
 
 
 def finished(folder: str | Path) -> bool:
@@ -82,13 +76,13 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     env_id = envs[0]
     rows: list[dict] = []
     if cfg.random_episodes > 0:
-        from .stages.evaluate import EvaluateConfig, run_evaluate
+        from mood_cli.stages.evaluate import EvaluateConfig, run_evaluate
         ev = run_evaluate(EvaluateConfig(env=env_id, episodes=cfg.random_episodes, random=True)).eval
         rows.append({"method": "Random policy", "return": ev.mean, "se": ev.se, "seeds": 1,
                      "episodes": cfg.random_episodes})
     top = None
     if cfg.data:
-        from .datasets import load_dataset
+        from mood_cli.data.datasets import load_dataset
         top = load_dataset(cfg.data).top_return(0.1)
         rows.append({"method": "Best 10% of data", "return": top, "se": 0.0, "seeds": "-", "episodes": "-"})
     groups: dict[str, list[dict]] = {}
@@ -150,29 +144,6 @@ def _plot(groups: dict[str, list[dict]], top: float | None, env_id: str, path: P
     plt.close(fig)
 
 
-# --- the paper's figure: envs x settings x methods ------------------------------------------------------------
-
-SETTINGS = ("reinforce-low", "ppo-low", "ppo-medium")
-METHODS = ("Online", "MOOD-CRL", "MOOD-RL", "MOPO", "MLP", "OptiDICE")
-COLORS = {"Online": "tab:blue", "MOOD-CRL": "tab:red", "MOOD-RL": "tab:orange", "MOPO": "tab:brown",
-          "MLP": "tab:green", "OptiDICE": "tab:purple"}
-# The paper's final returns, read off its figure by eye (REFERENCE section 1), for side-by-side tables.
-PAPER = {
-    ("InvertedPendulum", "reinforce-low"): (490, 420, 340, 55, 40, 215, 150),
-    ("InvertedPendulum", "ppo-low"): (775, 760, 560, 510, 190, 170, 150),
-    ("InvertedPendulum", "ppo-medium"): (775, 935, 960, 20, 20, 120, 220),
-    ("Hopper", "reinforce-low"): (245, 285, 235, 195, 70, 120, 140),
-    ("Hopper", "ppo-low"): (565, 280, 215, 215, 55, 120, 140),
-    ("Hopper", "ppo-medium"): (565, 400, 310, 270, 45, 200, 200),
-    ("Walker2d", "reinforce-low"): (285, 235, 65, 0, 0, 275, 145),
-    ("Walker2d", "ppo-low"): (245, 280, 185, 0, 0, 190, 145),
-    ("Walker2d", "ppo-medium"): (245, 245, 225, 0, 8, 265, 370),
-    ("HalfCheetah", "reinforce-low"): (450, 170, -120, -340, 490, 0, 0),
-    ("HalfCheetah", "ppo-low"): (340, 620, -70, 270, 10, 0, 0),
-    ("HalfCheetah", "ppo-medium"): (340, 260, 75, 80, 240, 0, 80),
-}
-
-
 def _columns(cfg: dict) -> list[str]:
     """The settings a run belongs to: Online serves every column of its algorithm, OptiDICE every
     column of its data quality (neither depends on the other axis)."""
@@ -226,7 +197,7 @@ def run_grid_report(root: str, output: str) -> ReportResult:
         for q in ("low", "medium"):
             path, entry = root_path / env / f"{q}.h5", kept.get(q)
             if path.is_file():
-                from .datasets import load_dataset
+                from mood_cli.data.datasets import load_dataset
                 tops[(env, q)] = load_dataset(path).top_return(0.1)
             elif isinstance(entry, dict) and isinstance(entry.get("top10_return"), (int, float)):
                 tops[(env, q)] = float(entry["top10_return"])
@@ -279,9 +250,6 @@ def read_json_object(path: Path, fix: str = "archive the experiment again with s
     except (ValueError, UnicodeDecodeError) as e:
         raise MoodError(f"{path} is not valid JSON ({e}): {fix}") from None
     return res if isinstance(res, dict) else {}
-
-
-PAPER_ENVS = ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")
 
 
 def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path) -> None:

@@ -14,8 +14,8 @@ from typing import Any
 
 import torch
 
-from .artifacts import atomic_write
-from .errors import MoodError
+from mood_cli.core.artifacts import atomic_write
+from mood_cli.core.errors import MoodError
 
 __all__ = ["RESUME_FILE", "save_resume", "load_resume", "resume_key", "clear_resume"]
 

@@ -33,11 +33,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .artifacts import atomic_write, load_checkpoint, write_csv
-from .datasets import TransitionData, load_dataset
-from .errors import MoodError
-from .grid import GRID_ID, MOVES, OBSTACLES, SIZE, free_cells, move_of, state_index
-from .world_models import WorldModel, world_from_checkpoint
+from mood_cli.core.artifacts import atomic_write, load_checkpoint, write_csv
+from mood_cli.core.errors import MoodError
+from mood_cli.data.datasets import TransitionData, load_dataset
+from mood_cli.envs.grid import GRID_ID, MOVES, OBSTACLES, SIZE, free_cells, move_of, state_index
+from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds.base import WorldModel
 
 __all__ = [
     "UNSEEN_BELOW", "GridErrorsConfig", "GridErrorsResult", "ModelErrors", "parse_world_spec",

@@ -23,7 +23,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from .artifacts import atomic_write
+from mood_cli.core.artifacts import atomic_write
 
 __all__ = ["RunDir", "run_dir_for", "progress", "console"]
 

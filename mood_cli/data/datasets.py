@@ -33,8 +33,8 @@ from typing import Any
 import h5py
 import numpy as np
 
-from .artifacts import atomic_write
-from .errors import MoodError
+from mood_cli.core.artifacts import atomic_write
+from mood_cli.core.errors import MoodError
 
 __all__ = ["TransitionData", "load_dataset", "save_dataset", "KEYS"]
 

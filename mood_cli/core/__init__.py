@@ -1,0 +1,1 @@
+"""Foundations of every layer: the error boundary, atomic artifacts, provenance, run folders, resume, the fit loop."""

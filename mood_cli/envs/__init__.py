@@ -1,0 +1,1 @@
+"""Environments: what mood knows of each env, the real gymnasium envs behind a batch protocol, rollouts, the grid."""

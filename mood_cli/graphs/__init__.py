@@ -1,0 +1,1 @@
+"""Causal graphs over (s, a, s', r): the YAML format (:mod:`.format`), checking against an env, deriving, drawing."""

@@ -1,0 +1,1 @@
+"""Models: shared layers, the causal normalizing flow, and the world models (:mod:`.worlds`) behind one interface."""

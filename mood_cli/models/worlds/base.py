@@ -1,0 +1,76 @@
+"""The world-model interface: one batched ``step(s, a) -> (s', r, done, log_p)`` for every model.
+
+Every model (the causal flow of MOOD-CRL and each baseline) implements
+:meth:`WorldModel.predict`; :meth:`WorldModel.step` adds the env's termination rule
+applied to the predicted next state.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import torch
+from torch import Tensor, nn
+
+from mood_cli.envs.specs import terminated_by
+from mood_cli.models.layers import standardization
+
+__all__ = ["WorldModel", "EXPLODED", "usable"]
+
+
+class WorldModel(nn.Module):
+    """Base class: subclasses implement :meth:`predict` and checkpoint (de)serialisation."""
+
+    kind: ClassVar[str] = "base"
+
+    def __init__(self, facts: dict[str, Any]) -> None:
+        super().__init__()
+        self.generator: torch.Generator | None = None  # for sampling models; set by the env on reset
+        self.facts = dict(facts)  # env_id, obs_dim, act_dim, action bounds, termination, max_steps
+        self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
+
+    def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
+        raise NotImplementedError
+
+    def register_io_stats(self, stats: dict[str, Tensor] | None = None) -> None:
+        """Buffers standardising the (s, a) inputs and (s' - s, r) targets of a regression world."""
+        n, m = self.obs_dim, self.act_dim
+        for k, size in (("in_mean", n + m), ("out_mean", n + 1)):
+            self.register_buffer(k, torch.zeros(size))
+            self.register_buffer(k.replace("mean", "std"), torch.ones(size))
+        if stats is not None:
+            self.set_io_stats(stats)
+
+    def set_io_stats(self, stats: dict[str, Tensor]) -> None:
+        for k, v in stats.items():
+            getattr(self, k).copy_(v)
+
+    @staticmethod
+    def io_statistics(inputs: Tensor, targets: Tensor) -> dict[str, Tensor]:
+        (im, isd), (om, osd) = standardization(inputs), standardization(targets)
+        return {"in_mean": im, "in_std": isd, "out_mean": om, "out_std": osd}
+
+    def predict_mean(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The model's point prediction (no sampling, no reward penalty), for one-step errors."""
+        return self.predict(s, a)
+
+    @torch.no_grad()
+    def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        nxt, r, logp = self.predict(s, a)
+        return nxt, r, terminated_by(self.facts["termination"], nxt), logp
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+
+EXPLODED = 1e6  # a predicted |s'| or |r| above this is treated like a non-finite one
+
+
+def usable(nxt: Tensor, r: Tensor) -> Tensor:
+    """(B,) bool: the prediction is finite and not exploded.
+
+    The inverse of a flow far outside its data can reach 1e16; no MuJoCo state or reward is near
+    ``EXPLODED``, and squaring such values overflows float32 losses.
+    """
+    return (nxt.abs() <= EXPLODED).all(1) & (r.abs() <= EXPLODED)

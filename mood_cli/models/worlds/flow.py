@@ -1,0 +1,99 @@
+r"""The flow world of MOOD-CRL (causal graph) and MOOD-RL (no graph).
+
+MOOD-CRL's prediction (the paper's Sec. III-A, eq. (2)), with ``F`` the flow and ``G`` the base-space mapper:
+
+.. math:: \hat x = F^{-1}\big(G(F(s, a, s, 0))\big), \qquad \log p = \log p_F(\hat x)
+
+Because ``s`` and ``a`` have no parents among ``s'`` and ``r``, their base coordinates
+are equal in ``F(s, a, s', r)`` and ``F(s, a, s, 0)``; ``G`` predicts only the ``s'`` and
+``r`` coordinates and passes ``u_s, u_a`` through, so the inverse conditions on the true
+``s, a``. For a flow without that structure (no graph) ``G`` maps all coordinates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from mood_cli.models.flows import TupleFlow
+from mood_cli.models.layers import mlp
+from mood_cli.models.worlds.base import WorldModel
+
+__all__ = ["Mapper", "perturbed", "output_generations", "FlowWorld"]
+
+class Mapper(nn.Module):
+    """``G``: an MLP in base space from ``u~`` (all D coordinates) to the predicted coordinates."""
+
+    def __init__(self, features: int, outputs: Sequence[int], hidden: Sequence[int] = (512, 512, 512, 512),
+                 activation: str = "leaky_relu") -> None:
+        super().__init__()
+        self.config = {"features": features, "outputs": list(outputs), "hidden": list(hidden),
+                       "activation": activation}
+        self.register_buffer("outputs", torch.as_tensor(list(outputs), dtype=torch.long))
+        self.net = mlp(features, len(outputs), hidden, activation)
+        # The usual case, pass-through of (u_s, u_a): the outputs are the trailing coordinates.
+        first = features - len(outputs)
+        self.tail = first if list(outputs) == list(range(first, features)) else None
+
+    def forward(self, u_tilde: Tensor) -> Tensor:
+        """The full predicted base vector: ``u~`` with the output coordinates replaced by G's."""
+        if self.tail is not None:
+            return torch.cat([u_tilde[:, :self.tail], self.net(u_tilde)], dim=1)
+        u = u_tilde.clone()
+        u[:, self.outputs] = self.net(u_tilde)
+        return u
+
+
+def perturbed(s: Tensor, a: Tensor) -> Tensor:
+    """The perturbed tuple ``x~ = (s, a, s, 0)``."""
+    return torch.cat([s, a, s, torch.zeros_like(s[:, :1])], dim=1)
+
+
+def output_generations(adjacency: Tensor, first: int) -> int:
+    """Topological generations of the sub-DAG on variables ``first..D-1`` (the s' and r block)."""
+    A = adjacency[first:, first:].clone()
+    A.fill_diagonal_(False)
+    remaining = torch.ones(len(A), dtype=torch.bool)
+    gens = 0
+    while remaining.any():
+        ready = remaining & ~(A[:, remaining].any(1))
+        remaining &= ~ready
+        gens += 1
+    return gens
+
+
+class FlowWorld(WorldModel):
+    """MOOD-CRL (causal flow) and MOOD-RL (flow without graph): ``F^{-1}(G(F(s, a, s, 0)))``."""
+
+    kind = "flow"
+
+    def __init__(self, facts: dict[str, Any], flow: TupleFlow, mapper: Mapper) -> None:
+        super().__init__(facts)
+        self.flow, self.mapper = flow, mapper
+        n, m = self.obs_dim, self.act_dim
+        # With pass-through of u_s, u_a, the inverse only solves the generations of the (s', r) block.
+        self.passes = output_generations(flow.adjacency, n + m) if flow.adjacency is not None else None
+
+    def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        n, m = self.obs_dim, self.act_dim
+        if self.passes is not None and len(self.mapper.config["outputs"]) == self.flow.config["features"] - n - m:
+            u_tilde, trace = self.flow.encode_trace(perturbed(s, a))
+            x_hat, log_p = self.flow.decode_near(self.mapper(u_tilde), trace, self.passes)
+        else:
+            x_hat = self.flow.decode(self.mapper(self.flow.encode(perturbed(s, a))))
+            log_p = self.flow.log_prob(x_hat)
+        return x_hat[:, n + m:2 * n + m], x_hat[:, -1], log_p
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        return {"world_kind": self.kind, "facts": self.facts, **self.flow.to_checkpoint(),
+                "mapper_config": dict(self.mapper.config),
+                "mapper_state": {k: v.detach().cpu() for k, v in self.mapper.state_dict().items()}}
+
+    @classmethod
+    def from_checkpoint(cls, blob: dict[str, Any]) -> FlowWorld:
+        mapper = Mapper(**blob["mapper_config"])
+        mapper.load_state_dict(blob["mapper_state"])
+        return cls(blob["facts"], TupleFlow.from_checkpoint(blob), mapper)
