@@ -6,7 +6,7 @@
 update per batch) and records every transition; the baseline steps one gymnasium env with
 random actions and does nothing else. This VM's speed drifts by up to a third between
 seconds, so the raw rate is measured just before and just after each collect run and the
-ratio is taken against their mean. Target (issue 6): collect at least 80% of the raw rate.
+ratio is taken against their mean. Target: collect at least 80% of the raw rate.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 
 The bare loop is the least a fit can do: shuffle, standardise, add the noise, log_prob,
 backward, Adam step. The stage adds loading, the held-out split, per-epoch evaluation, metrics,
-progress and the checkpoint. Target (issue 6): at most 1.2x slower.
+progress and the checkpoint. Target: at most 1.2x slower.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Both flows have 5 MAF layers with (64, 64, 64) conditioners over the env's tuple
 (D = 2|s| + |a| + 1); the causal one uses the shipped graph, whose inverse needs one pass per
 topological generation, the dense one D passes. Also times MOOD-CRL's own decode, which starts
 each layer at F(s, a, s, 0)'s trace and solves only the (s', r) generations.
-Target (issue 6): causal inverse at least 10x faster.
+Target: causal inverse at least 10x faster.
 """
 
 from __future__ import annotations

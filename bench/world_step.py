@@ -5,7 +5,7 @@
 Prints one table per env: steps/s of each model kind at each batch size and the ratio to the
 real env stepped with random actions (one env, gymnasium's own wrappers, in the same run: the
 mean of a reading just before and one just after the models, since this VM's speed drifts).
-Target (issue 6): MOOD-CRL at batch 1024 at least 10x the real Walker2d-v5.
+Target: MOOD-CRL at batch 1024 at least 10x the real Walker2d-v5.
 """
 
 from __future__ import annotations
