@@ -160,3 +160,19 @@ def test_show_refuses_a_non_png_output(tmp_path):
     out = tmp_path / "g.jpg"
     one_error_line(mood("graph", "show", GRAPHS / "grid.yaml", "-o", out, cwd=tmp_path), ".png")
     assert not out.exists()
+
+
+def test_graph_complete_writes_the_full_lower_triangle(tmp_path):
+    """`mood graph complete` writes a valid graph whose adjacency is the full lower triangle."""
+    import torch
+
+
+    out = tmp_path / "complete.yaml"
+    res = CliRunner().invoke(app, ["graph", "complete", "--env", "Hopper-v5", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    g = load_graph(out)
+    D = 2 * 11 + 3 + 1
+    assert torch.equal(g.adjacency(), torch.ones(D, D, dtype=torch.bool).tril())
+    assert len(g.generations()) == D
+    bad = CliRunner().invoke(app, ["graph", "complete", "--env", "NoSuchEnv-v9", "-o", str(tmp_path / "x.yaml")])
+    assert bad.exit_code == 2 and "unknown env id" in bad.output and not (tmp_path / "x.yaml").exists()

@@ -78,3 +78,16 @@ def derive(
     g = derived.graph
     typer.echo(f"wrote {output}: {len(g.variables)} variables, {len(g.edges)} edges, "
                f"{len(g.generations())} generations; check it with `mood graph check {output}`")
+
+
+@graph_app.command("complete")
+def complete(
+    env: Annotated[str, typer.Option(help="Env id whose variable names the graph uses, e.g. Hopper-v5.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="YAML graph to write.")],
+) -> None:
+    """Write the complete time-ordered DAG (no causal knowledge; the MOOD-RL baseline's graph)."""
+    from mood_cli.graphs.complete import write_complete
+
+    g = guarded(lambda: write_complete(env, output))
+    typer.echo(f"wrote {output}: {len(g.variables)} variables, {len(g.edges)} edges, "
+               f"{len(g.generations())} generations")
