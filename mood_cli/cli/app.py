@@ -270,6 +270,47 @@ def grid_errors(
     typer.echo(f"wrote {res.table_path}, {res.csv_path}, {res.pairs_csv_path} and {res.plot_path}")
 
 
+@app.command()
+def counterfactual(
+    world: Annotated[Path, typer.Argument(help="World checkpoint of `mood fit-mapper` (any --kind).")],
+    data: Annotated[Path, typer.Argument(help="Data set whose rows are the factual transitions.")],
+    output: Output = Path("counterfactual.h5"),
+    query: Annotated[str, typer.Option(help="counterfactual (abduction from the factual row; flow worlds) or "
+                                            "interventional (the world's prediction from (s*, a*)).")
+                     ] = "counterfactual",
+    actions: Annotated[str, typer.Option(help="Alternative action per row: data (its own: the identity "
+                                              "intervention), random, shuffled (another row's), zero, or "
+                                              "POLICY.pt.")] = "data",
+    do: Annotated[list[str] | None, typer.Option(help="NAME=VALUE on a variable of the world's graph "
+                                                      "(repeatable), e.g. --do pole_angle=0.1.")] = None,
+    rows: Annotated[int | None, typer.Option(help="A seeded sample of this many factual rows (default: all).")] = None,
+    truth: Annotated[bool, typer.Option("--truth", help="Also step the simulator from each restored state "
+                                                        "(MuJoCo envs) and report each answer's error.")] = False,
+    support: Annotated[Path | None, typer.Option(help="MOOD-CRL world whose log p(s*, a*) decides the "
+                                                      "in-support split (default: WORLD when it is one).")] = None,
+    seed: Seed = 0,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write the summary as JSON.")] = None,
+    device: Device = "cpu",
+) -> None:
+    """What if: the counterfactual (or interventional) s' and r of each factual row under an intervention."""
+    from mood_cli.stages.counterfactual import CounterfactualConfig, run_counterfactual
+    res = guarded(lambda: run_counterfactual(CounterfactualConfig(
+        world=str(world), data=str(data), output=str(output), query=query, actions=actions, do=list(do or []),
+        rows=rows, truth=truth, support=str(support) if support else None, seed=seed,
+        json=str(json_out) if json_out else None, device=device)))
+    sm = res.summary
+    line = f"wrote {res.output}: {sm['query']} answers for {sm['rows']} rows ({sm['world_kind']} world)"
+    if "in_support" in sm:
+        line += f"; {sm['in_support']} in support (log p(s*, a*) >= {sm['support_threshold']:.3f})"
+    typer.echo(line)
+    if "restore" in sm:
+        rs = sm["restore"]
+        typer.echo(f"simulator: {rs['restored']} rows restored to {rs['tolerance']:g}, {rs['failed']} left out "
+                   f"({rs['clipped_velocity']} with a clipped velocity)")
+        for split, e in sm["errors"].items():
+            typer.echo(f"{split:15s} rows {e['rows']:6d}   s' MAE {e['s_next_mae']:.5f}   r MAE {e['reward_mae']:.5f}")
+
+
 def main() -> None:
     try:
         app()

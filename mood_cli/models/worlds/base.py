@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 import torch
 from torch import Tensor, nn
 
+from mood_cli.core.errors import MoodError
 from mood_cli.envs.specs import terminated_by
 from mood_cli.models.layers import standardization
 
@@ -54,6 +55,19 @@ class WorldModel(nn.Module):
     def predict_mean(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """The model's point prediction (no sampling, no reward penalty), for one-step errors."""
         return self.predict(s, a)
+
+    def interventional(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The interventional answer to ``do(s = s*, a = a*)``: the point prediction from ``(s*, a*)``."""
+        return self.predict_mean(s, a)
+
+    def counterfactual(self, s: Tensor, a: Tensor, s_next: Tensor, r: Tensor,
+                       do: dict[int, Tensor | float]) -> tuple[Tensor, Tensor, Tensor]:
+        """The counterfactual ``(s'*, r*, log p)`` of factual tuples under ``do`` (variable index -> value).
+
+        Only a world with an invertible model of the whole tuple can abduct the factual noise.
+        """
+        raise MoodError(f"a {self.kind} world cannot answer counterfactual queries (it has no invertible model "
+                        "of the tuple to abduct the noise from): ask the interventional query, or use a flow world")
 
     @torch.no_grad()
     def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:

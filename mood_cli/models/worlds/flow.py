@@ -18,6 +18,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from mood_cli.models.counterfactual import counterfactual_tuple
 from mood_cli.models.flows import TupleFlow
 from mood_cli.models.layers import mlp
 from mood_cli.models.worlds.base import WorldModel
@@ -86,6 +87,17 @@ class FlowWorld(WorldModel):
             x_hat = self.flow.decode(self.mapper(self.flow.encode(perturbed(s, a))))
             log_p = self.flow.log_prob(x_hat)
         return x_hat[:, n + m:2 * n + m], x_hat[:, -1], log_p
+
+    def counterfactual(self, s: Tensor, a: Tensor, s_next: Tensor, r: Tensor,
+                       do: dict[int, Tensor | float]) -> tuple[Tensor, Tensor, Tensor]:
+        """Abduct ``u = F(s, a, s', r)``, set ``do``, decode the descendants (:mod:`mood_cli.models.counterfactual`)."""
+        n, m = self.obs_dim, self.act_dim
+        x_cf, log_p = self.counterfactual_tuple(torch.cat([s, a, s_next, r[:, None]], dim=1), do)
+        return x_cf[:, n + m:2 * n + m], x_cf[:, -1], log_p
+
+    def counterfactual_tuple(self, x: Tensor, do: dict[int, Tensor | float]) -> tuple[Tensor, Tensor]:
+        """The whole counterfactual tuple ``(s*, a*, s'*, r*)`` of factual tuples ``x`` and its ``log p``."""
+        return counterfactual_tuple(self.flow, x, do)
 
     def to_checkpoint(self) -> dict[str, Any]:
         return {"world_kind": self.kind, "facts": self.facts, **self.flow.to_checkpoint(),
