@@ -311,6 +311,21 @@ def counterfactual(
             typer.echo(f"{split:15s} rows {e['rows']:6d}   s' MAE {e['s_next_mae']:.5f}   r MAE {e['reward_mae']:.5f}")
 
 
+@app.command("grid-counterfactual")
+def grid_counterfactual(
+    world: Annotated[Path, typer.Argument(help="A flow world fitted on the grid.")],
+    data: Annotated[Path, typer.Argument(help="The grid's exhaustive data set (`mood collect --exhaustive`).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("grid-counterfactual"),
+    label: Annotated[str, typer.Option(help="The world's label in the table and figure.")] = "CNF",
+) -> None:
+    """The grid: the counterfactual of every (cell, move) pair against the env's own step, as heatmaps."""
+    from mood_cli.stages.grid_counterfactual import GridCounterfactualConfig, run_grid_counterfactual
+    res = guarded(lambda: run_grid_counterfactual(GridCounterfactualConfig(
+        world=str(world), data=str(data), output=str(output), label=label)))
+    typer.echo(res.table_markdown)
+    typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
+
+
 def main() -> None:
     try:
         app()

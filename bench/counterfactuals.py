@@ -1,0 +1,253 @@
+"""Counterfactual s' and r against the simulator, for every world kind, on the MuJoCo envs.
+
+    python bench/counterfactuals.py [--envs InvertedPendulum Hopper Walker2d HalfCheetah] [--rows 2000]
+
+Per env, at the fast preset's model budgets of examples/Makefile (collect 3000 episodes, the low split
+capped at 100,000 transitions; flows 100 epochs, mappers and MLPs 50, MOPO at most 50), the script fits
+MOOD-CRL (flow with the env's graph), MOOD-RL (``fit-flow --no-graph``), the MLP (delta target; the next-state
+target too where ``mood fit-mapper --help`` lists ``--target``) and MOPO, each stage skipped when its file
+exists. It then asks ``mood counterfactual --truth`` on a seeded sample of ``--rows`` factual rows of the
+training data, once with uniform random alternative actions and once with another row's action
+(``shuffled``), for MOOD-CRL and MOOD-RL's counterfactual and interventional answers and every baseline's
+interventional one, all with the MOOD-CRL world's ``log p(s*, a*)`` as the in-support split. "factual s'"
+is the answer that ignores the intervention (``s'* = s'``, ``r* = r``), for scale.
+
+Writes ``ROOT/report/counterfactuals.{md,csv,png}``: the MAE of s' and r in and out of support per env and
+answer, the goal check (in support, MOOD-CRL's counterfactual s' error at most half the best interventional
+baseline's, MLP and MOPO, on at least 3 of 4 envs), and the figure (s' error by the alternative action's
+distance from the factual one, one line per answer). The report covers every env under ROOT that has
+results, so envs can be run one at a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+from common import GRAPHS, ROOT
+
+MOOD = [sys.executable, "-m", "mood_cli", "--threads", "1"]
+SOURCES = ("random", "shuffled")
+FLOW_EPOCHS, MAPPER_EPOCHS, MAX_ROWS = 100, 50, 100_000
+BINS = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 1.0])  # mean |a* - a| / (high - low)
+
+
+def sh(args: list[str], log: Path) -> float:
+    """Run one stage (nice 10, one thread), appending its output to ``log``; returns its wall seconds."""
+    t = time.time()
+    with open(log, "a") as f:
+        f.write("$ " + " ".join(args) + "\n")
+        f.flush()
+        subprocess.run(["nice", "-n", "10", *args], check=True, stdout=f, stderr=subprocess.STDOUT,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"}, cwd=ROOT)
+    return time.time() - t
+
+
+def has_next_target() -> bool:
+    out = subprocess.run([*MOOD, "fit-mapper", "--help"], capture_output=True, text=True, cwd=ROOT).stdout
+    return "--target" in out
+
+
+def answers(next_target: bool) -> list[tuple[str, str, str]]:
+    """(label, world file stem, query) of every answer scored."""
+    rows = [("MOOD-CRL (counterfactual)", "world-crl", "counterfactual"),
+            ("MOOD-CRL (interventional)", "world-crl", "interventional"),
+            ("MOOD-RL (counterfactual)", "world-rl", "counterfactual"),
+            ("MOOD-RL (interventional)", "world-rl", "interventional"),
+            ("MLP delta (interventional)", "world-mlp", "interventional")]
+    if next_target:
+        rows.append(("MLP next (interventional)", "world-mlp-next", "interventional"))
+    rows.append(("MOPO (interventional)", "world-mopo", "interventional"))
+    return rows
+
+
+BASELINES = ("MLP delta (interventional)", "MLP next (interventional)", "MOPO (interventional)")
+
+
+def fit_env(env: str, root: Path, next_target: bool, log: Path, times: dict[str, float]) -> None:
+    d, models = root / env, root / env / "models"
+    models.mkdir(parents=True, exist_ok=True)
+    steps = [
+        (d / "data.h5", ["collect", "--env", f"{env}-v5", "--episodes", "3000", "--seed", "0", "-q"]),
+        (d / "low.h5", ["split", str(d / "data.h5"), "--quality", "low", "--max-rows", str(MAX_ROWS), "--seed", "0"]),
+        (models / "flow-crl.pt", ["fit-flow", str(d / "low.h5"), "--graph", f"graphs/{GRAPHS[env + '-v5']}",
+                                  "--epochs", str(FLOW_EPOCHS), "-q"]),
+        (models / "world-crl.pt", ["fit-mapper", str(d / "low.h5"), "--flow", str(models / "flow-crl.pt"),
+                                   "--epochs", str(MAPPER_EPOCHS), "-q"]),
+        (models / "flow-rl.pt", ["fit-flow", str(d / "low.h5"), "--no-graph", "--epochs", str(FLOW_EPOCHS), "-q"]),
+        (models / "world-rl.pt", ["fit-mapper", str(d / "low.h5"), "--flow", str(models / "flow-rl.pt"),
+                                  "--epochs", str(MAPPER_EPOCHS), "-q"]),
+        (models / "world-mlp.pt", ["fit-mapper", str(d / "low.h5"), "--kind", "mlp", "--epochs", str(MAPPER_EPOCHS),
+                                   "-q"]),
+        (models / "world-mopo.pt", ["fit-mapper", str(d / "low.h5"), "--kind", "mopo", "--epochs",
+                                    str(MAPPER_EPOCHS), "-q"]),
+    ]
+    if next_target:
+        steps.append((models / "world-mlp-next.pt", ["fit-mapper", str(d / "low.h5"), "--kind", "mlp", "--target",
+                                                     "next", "--epochs", str(MAPPER_EPOCHS), "-q"]))
+    for out, args in steps:
+        if not out.exists():
+            times[f"{env} {out.stem}"] = sh([*MOOD, *args, "-o", str(out)], log)
+            print(f"{env}: {out.name} in {times[f'{env} {out.stem}']:.0f} s", flush=True)
+
+
+def query_env(env: str, root: Path, rows: int, next_target: bool, log: Path, times: dict[str, float]) -> None:
+    d = root / env
+    (d / "queries").mkdir(exist_ok=True)
+    for label, stem, query in answers(next_target):
+        for src in SOURCES:
+            out = d / "queries" / f"{stem}-{query}-{src}.h5"
+            if not out.exists():
+                times[f"{env} {out.stem}"] = sh([*MOOD, "counterfactual", str(d / "models" / f"{stem}.pt"),
+                                                 str(d / "low.h5"), "--query", query, "--actions", src, "--rows",
+                                                 str(rows), "--truth", "--support", str(d / "models" / "world-crl.pt"),
+                                                 "--seed", "0", "-o", str(out)], log)
+                print(f"{env}: {label} {src} in {times[f'{env} {out.stem}']:.1f} s", flush=True)
+
+
+def per_row(path: Path) -> dict[str, np.ndarray]:
+    """One answer file's per-row errors (restored rows only), support flags and action distances."""
+    with h5py.File(path, "r") as f:
+        c = {k: f[k][()] for k in f}
+        env = f.attrs["env_id"]
+    from mood_cli.envs.real import env_facts
+
+    facts = env_facts(env)
+    span = np.asarray(facts["action_high"]) - np.asarray(facts["action_low"])
+    ok = c["restored"]
+    pred_s, pred_r = c["cf_next_observations"].astype(np.float64), c["cf_rewards"].astype(np.float64)
+    good = np.isfinite(pred_s).all(1) & np.isfinite(pred_r) & (np.abs(pred_s) <= 1e6).all(1) & (np.abs(pred_r) <= 1e6)
+    pred_s = np.where(good[:, None], pred_s, c["cf_observations"])  # scored as a model rollout treats it
+    pred_r = np.where(good, pred_r, 0.0)
+    t_s, t_r = c["truth_next_observations"][ok], c["truth_rewards"][ok]
+    return {"s_err": np.abs(pred_s[ok] - t_s).mean(1), "r_err": np.abs(pred_r[ok] - t_r),
+            "copy_s_err": np.abs(c["next_observations"][ok] - t_s).mean(1),
+            "copy_r_err": np.abs(c["rewards"][ok] - t_r),
+            "in_support": c["in_support"][ok], "dist": (np.abs(c["do_actions"] - c["actions"]) / span).mean(1)[ok],
+            "unusable": ~good[ok], "restored": ok}
+
+
+def report(root: Path, next_target: bool) -> None:
+    envs = [e for e in ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")
+            if all((root / e / "queries" / f"{stem}-{q}-{s}.h5").exists()
+                   for _, stem, q in answers(next_target)[:1] for s in SOURCES)]
+    if not envs:
+        print("no results yet")
+        return
+    table, curves, goal = [], {}, {}
+    for env in envs:
+        pooled: dict[str, dict[str, np.ndarray]] = {}
+        for label, stem, q in answers(next_target):
+            files = [root / env / "queries" / f"{stem}-{q}-{s}.h5" for s in SOURCES]
+            if not all(f.exists() for f in files):
+                continue
+            parts = [per_row(f) for f in files]
+            pooled[label] = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        first = next(iter(pooled.values()))
+        pooled = {"factual s' (ignores the intervention)": {**first, "s_err": first["copy_s_err"],
+                                                            "r_err": first["copy_r_err"],
+                                                            "unusable": np.zeros_like(first["unusable"])},
+                  **pooled}
+        for label, p in pooled.items():
+            ins = p["in_support"]
+            row = {"env": env, "answer": label, "rows": len(ins), "in_support_rows": int(ins.sum())}
+            for name, mask in (("in", ins), ("out", ~ins)):
+                row[f"s_mae_{name}"] = float(p["s_err"][mask].mean()) if mask.any() else float("nan")
+                row[f"r_mae_{name}"] = float(p["r_err"][mask].mean()) if mask.any() else float("nan")
+            row["unusable"] = int(p["unusable"].sum())
+            table.append(row)
+            idx = np.digitize(p["dist"], BINS[1:-1])
+            curves[(env, label)] = [float(p["s_err"][idx == b].mean()) if (idx == b).sum() >= 20 else float("nan")
+                                    for b in range(len(BINS) - 1)]
+        rows = {r["answer"]: r for r in table if r["env"] == env}
+        base = min(rows[b]["s_mae_in"] for b in BASELINES if b in rows)
+        goal[env] = (rows["MOOD-CRL (counterfactual)"]["s_mae_in"], base)
+    met = sum(cf <= 0.5 * b for cf, b in goal.values())
+    out = root / "report"
+    out.mkdir(exist_ok=True)
+    md = io.StringIO()
+    md.write("| env | answer | rows (in support) | s' MAE in support | r MAE in support | s' MAE out of support "
+             "| r MAE out of support | unusable |\n|---|---|---|---|---|---|---|---|\n")
+    for r in table:
+        md.write(f"| {r['env']} | {r['answer']} | {r['rows']} ({r['in_support_rows']}) | {r['s_mae_in']:.4g} | "
+                 f"{r['r_mae_in']:.4g} | {r['s_mae_out']:.4g} | {r['r_mae_out']:.4g} | {r['unusable']} |\n")
+    md.write("\nGoal (in support, MOOD-CRL counterfactual s' MAE <= 0.5 x the best interventional baseline):\n\n")
+    for env, (cf, b) in goal.items():
+        md.write(f"- {env}: {cf:.4g} vs 0.5 x {b:.4g} = {0.5 * b:.4g}: {'met' if cf <= 0.5 * b else 'not met'} "
+                 f"(ratio {cf / b:.3f})\n")
+    md.write(f"- met on {met} of {len(goal)} envs run (goal: 3 of 4)\n")
+    (out / "counterfactuals.md").write_text(md.getvalue())
+    with open(out / "counterfactuals.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows(table)
+    figure(envs, curves, [label for label in dict.fromkeys(r["answer"] for r in table)], out / "counterfactuals.png")
+    print(md.getvalue())
+    print(f"wrote {out}/counterfactuals.md, .csv and .png")
+
+
+def figure(envs: list[str], curves: dict, labels: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    centers = (BINS[:-1] + BINS[1:]) / 2
+    fig, axes = plt.subplots(1, len(envs), figsize=(4.6 * len(envs) + 2.6, 3.8), dpi=110, squeeze=False)
+    styles = {"counterfactual": "-", "interventional": "--"}
+    for ax, env in zip(axes[0], envs, strict=True):
+        for k, label in enumerate(labels):
+            ys = curves.get((env, label))
+            if ys is None:
+                continue
+            ls = ":" if label.startswith("factual") else styles["counterfactual" if "counterfactual" in label
+                                                                  else "interventional"]
+            ax.plot(centers, ys, ls, marker="o", ms=3, color="k" if label.startswith("factual") else f"C{k}",
+                    label=label)
+        ax.set_yscale("log")
+        ax.set_title(env, fontsize=10)
+        ax.set_xlabel("mean |a* - a| / action range", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("s' MAE against the simulator", fontsize=9)
+    handles, names = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="center right", fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1 - 2.5 / (4.6 * len(envs) + 2.6), 1))
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--envs", nargs="+", default=["InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah"])
+    ap.add_argument("--rows", type=int, default=2000, help="factual rows per query (seeded sample)")
+    ap.add_argument("--root", default="runs/counterfactuals")
+    ap.add_argument("--report-only", action="store_true")
+    args = ap.parse_args()
+    root = ROOT / args.root
+    root.mkdir(parents=True, exist_ok=True)
+    next_target = has_next_target()
+    times: dict[str, float] = {}
+    if not args.report_only:
+        for env in args.envs:
+            log = root / env / "bench.log"
+            log.parent.mkdir(parents=True, exist_ok=True)
+            fit_env(env, root, next_target, log, times)
+            query_env(env, root, args.rows, next_target, log, times)
+        timing = root / "report" / "times.json"
+        timing.parent.mkdir(exist_ok=True)
+        old = json.loads(timing.read_text()) if timing.exists() else {}
+        timing.write_text(json.dumps({**old, **{k: round(v, 1) for k, v in times.items()}}, indent=1))
+    report(root, next_target)
+
+
+if __name__ == "__main__":
+    main()
