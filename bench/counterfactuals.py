@@ -1,6 +1,6 @@
 """Counterfactual s' and r against the simulator, for every world kind, on the MuJoCo envs.
 
-    python bench/counterfactuals.py [--envs InvertedPendulum Hopper Walker2d HalfCheetah] [--rows 2000]
+    python bench/counterfactuals.py [--envs InvertedPendulum Hopper Walker2d HalfCheetah] [--rows 2000] [--max-rows N]
 
 Per env, at the fast preset's model budgets of examples/Makefile (collect 3000 episodes, the low split
 capped at 100,000 transitions; flows 100 epochs, mappers and MLPs 50, MOPO at most 50), the script fits
@@ -16,7 +16,9 @@ Writes ``ROOT/report/counterfactuals.{md,csv,png}``: the MAE of s' and r in and 
 answer, the goal check (in support, MOOD-CRL's counterfactual s' error at most half the best interventional
 baseline's, MLP and MOPO, on at least 3 of 4 envs), and the figure (s' error by the alternative action's
 distance from the factual one, one line per answer). The report covers every env under ROOT that has
-results, so envs can be run one at a time.
+results, so envs can be run one at a time. ``--max-rows N`` below 100,000 is a reduced run (the split
+capped at N rows, the same epochs), kept in its own files (``low-N.h5``, ``models-N/``, ``queries-N/``)
+and labelled with N in the report.
 """
 
 from __future__ import annotations
@@ -33,7 +35,10 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import torch
 from common import GRAPHS, ROOT
+
+from mood_cli.stages.counterfactual import CounterfactualConfig, run_counterfactual
 
 MOOD = [sys.executable, "-m", "mood_cli", "--threads", "1"]
 SOURCES = ("random", "shuffled")
@@ -73,26 +78,30 @@ def answers(next_target: bool) -> list[tuple[str, str, str]]:
 BASELINES = ("MLP delta (interventional)", "MLP next (interventional)", "MOPO (interventional)")
 
 
-def fit_env(env: str, root: Path, next_target: bool, log: Path, times: dict[str, float]) -> None:
-    d, models = root / env, root / env / "models"
+def tag(max_rows: int) -> str:
+    """File-name suffix of a run whose training split is capped below the fast preset's 100,000 rows."""
+    return "" if max_rows == MAX_ROWS else f"-{max_rows}"
+
+
+def fit_env(env: str, root: Path, max_rows: int, next_target: bool, log: Path, times: dict[str, float]) -> None:
+    d, models = root / env, root / env / f"models{tag(max_rows)}"
+    low = d / f"low{tag(max_rows)}.h5"
     models.mkdir(parents=True, exist_ok=True)
     steps = [
         (d / "data.h5", ["collect", "--env", f"{env}-v5", "--episodes", "3000", "--seed", "0", "-q"]),
-        (d / "low.h5", ["split", str(d / "data.h5"), "--quality", "low", "--max-rows", str(MAX_ROWS), "--seed", "0"]),
-        (models / "flow-crl.pt", ["fit-flow", str(d / "low.h5"), "--graph", f"graphs/{GRAPHS[env + '-v5']}",
+        (low, ["split", str(d / "data.h5"), "--quality", "low", "--max-rows", str(max_rows), "--seed", "0"]),
+        (models / "flow-crl.pt", ["fit-flow", str(low), "--graph", f"graphs/{GRAPHS[env + '-v5']}",
                                   "--epochs", str(FLOW_EPOCHS), "-q"]),
-        (models / "world-crl.pt", ["fit-mapper", str(d / "low.h5"), "--flow", str(models / "flow-crl.pt"),
+        (models / "world-crl.pt", ["fit-mapper", str(low), "--flow", str(models / "flow-crl.pt"),
                                    "--epochs", str(MAPPER_EPOCHS), "-q"]),
-        (models / "flow-rl.pt", ["fit-flow", str(d / "low.h5"), "--no-graph", "--epochs", str(FLOW_EPOCHS), "-q"]),
-        (models / "world-rl.pt", ["fit-mapper", str(d / "low.h5"), "--flow", str(models / "flow-rl.pt"),
+        (models / "flow-rl.pt", ["fit-flow", str(low), "--no-graph", "--epochs", str(FLOW_EPOCHS), "-q"]),
+        (models / "world-rl.pt", ["fit-mapper", str(low), "--flow", str(models / "flow-rl.pt"),
                                   "--epochs", str(MAPPER_EPOCHS), "-q"]),
-        (models / "world-mlp.pt", ["fit-mapper", str(d / "low.h5"), "--kind", "mlp", "--epochs", str(MAPPER_EPOCHS),
-                                   "-q"]),
-        (models / "world-mopo.pt", ["fit-mapper", str(d / "low.h5"), "--kind", "mopo", "--epochs",
-                                    str(MAPPER_EPOCHS), "-q"]),
+        (models / "world-mlp.pt", ["fit-mapper", str(low), "--kind", "mlp", "--epochs", str(MAPPER_EPOCHS), "-q"]),
+        (models / "world-mopo.pt", ["fit-mapper", str(low), "--kind", "mopo", "--epochs", str(MAPPER_EPOCHS), "-q"]),
     ]
     if next_target:
-        steps.append((models / "world-mlp-next.pt", ["fit-mapper", str(d / "low.h5"), "--kind", "mlp", "--target",
+        steps.append((models / "world-mlp-next.pt", ["fit-mapper", str(low), "--kind", "mlp", "--target",
                                                      "next", "--epochs", str(MAPPER_EPOCHS), "-q"]))
     for out, args in steps:
         if not out.exists():
@@ -100,17 +109,20 @@ def fit_env(env: str, root: Path, next_target: bool, log: Path, times: dict[str,
             print(f"{env}: {out.name} in {times[f'{env} {out.stem}']:.0f} s", flush=True)
 
 
-def query_env(env: str, root: Path, rows: int, next_target: bool, log: Path, times: dict[str, float]) -> None:
-    d = root / env
-    (d / "queries").mkdir(exist_ok=True)
+def query_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, log: Path,
+              times: dict[str, float]) -> None:
+    d, t = root / env, tag(max_rows)
+    (d / f"queries{t}").mkdir(exist_ok=True)
     for label, stem, query in answers(next_target):
         for src in SOURCES:
-            out = d / "queries" / f"{stem}-{query}-{src}.h5"
-            if not out.exists():
-                times[f"{env} {out.stem}"] = sh([*MOOD, "counterfactual", str(d / "models" / f"{stem}.pt"),
-                                                 str(d / "low.h5"), "--query", query, "--actions", src, "--rows",
-                                                 str(rows), "--truth", "--support", str(d / "models" / "world-crl.pt"),
-                                                 "--seed", "0", "-o", str(out)], log)
+            out = d / f"queries{t}" / f"{stem}-{query}-{src}.h5"
+            if not out.exists():  # in this process: the stage is `mood counterfactual`, without its start-up
+                start = time.time()
+                run_counterfactual(CounterfactualConfig(
+                    world=str(d / f"models{t}" / f"{stem}.pt"), data=str(d / f"low{t}.h5"), output=str(out),
+                    query=query, actions=src, rows=rows, truth=True, support=str(d / f"models{t}" / "world-crl.pt"),
+                    seed=0))
+                times[f"{env} {out.stem}"] = time.time() - start
                 print(f"{env}: {label} {src} in {times[f'{env} {out.stem}']:.1f} s", flush=True)
 
 
@@ -136,10 +148,18 @@ def per_row(path: Path) -> dict[str, np.ndarray]:
             "unusable": ~good[ok], "restored": ok}
 
 
+def query_folder(root: Path, env: str) -> Path | None:
+    """The env's query results: the fast preset's (``queries``), else a reduced run's (``queries-N``)."""
+    for q in [root / env / "queries", *sorted((root / env).glob("queries-*"))]:
+        if (q / f"world-crl-counterfactual-{SOURCES[-1]}.h5").exists():
+            return q
+    return None
+
+
 def report(root: Path, next_target: bool) -> None:
-    envs = [e for e in ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")
-            if all((root / e / "queries" / f"{stem}-{q}-{s}.h5").exists()
-                   for _, stem, q in answers(next_target)[:1] for s in SOURCES)]
+    found = {e: query_folder(root, e) for e in ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")}
+    folders = {(e if q.name == "queries" else f"{e} ({q.name[8:]} rows)"): q for e, q in found.items() if q}
+    envs = list(folders)
     if not envs:
         print("no results yet")
         return
@@ -147,7 +167,7 @@ def report(root: Path, next_target: bool) -> None:
     for env in envs:
         pooled: dict[str, dict[str, np.ndarray]] = {}
         for label, stem, q in answers(next_target):
-            files = [root / env / "queries" / f"{stem}-{q}-{s}.h5" for s in SOURCES]
+            files = [folders[env] / f"{stem}-{q}-{s}.h5" for s in SOURCES]
             if not all(f.exists() for f in files):
                 continue
             parts = [per_row(f) for f in files]
@@ -230,8 +250,12 @@ def main() -> None:
     ap.add_argument("--envs", nargs="+", default=["InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah"])
     ap.add_argument("--rows", type=int, default=2000, help="factual rows per query (seeded sample)")
     ap.add_argument("--root", default="runs/counterfactuals")
+    ap.add_argument("--max-rows", type=int, default=MAX_ROWS,
+                    help="cap of the training split (the fast preset's 100,000; a smaller cap is a reduced run)")
     ap.add_argument("--report-only", action="store_true")
     args = ap.parse_args()
+    os.nice(10)
+    torch.set_num_threads(1)
     root = ROOT / args.root
     root.mkdir(parents=True, exist_ok=True)
     next_target = has_next_target()
@@ -240,8 +264,8 @@ def main() -> None:
         for env in args.envs:
             log = root / env / "bench.log"
             log.parent.mkdir(parents=True, exist_ok=True)
-            fit_env(env, root, next_target, log, times)
-            query_env(env, root, args.rows, next_target, log, times)
+            fit_env(env, root, args.max_rows, next_target, log, times)
+            query_env(env, root, args.max_rows, args.rows, next_target, log, times)
         timing = root / "report" / "times.json"
         timing.parent.mkdir(exist_ok=True)
         old = json.loads(timing.read_text()) if timing.exists() else {}
