@@ -83,7 +83,8 @@ def tag(max_rows: int) -> str:
     return "" if max_rows == MAX_ROWS else f"-{max_rows}"
 
 
-def fit_env(env: str, root: Path, max_rows: int, next_target: bool, log: Path, times: dict[str, float]) -> None:
+def fit_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, log: Path,
+            times: dict[str, float]) -> None:
     d, models = root / env, root / env / f"models{tag(max_rows)}"
     low = d / f"low{tag(max_rows)}.h5"
     models.mkdir(parents=True, exist_ok=True)
@@ -94,26 +95,32 @@ def fit_env(env: str, root: Path, max_rows: int, next_target: bool, log: Path, t
                                   "--epochs", str(FLOW_EPOCHS), "-q"]),
         (models / "world-crl.pt", ["fit-mapper", str(low), "--flow", str(models / "flow-crl.pt"),
                                    "--epochs", str(MAPPER_EPOCHS), "-q"]),
-        (models / "flow-rl.pt", ["fit-flow", str(low), "--no-graph", "--epochs", str(FLOW_EPOCHS), "-q"]),
-        (models / "world-rl.pt", ["fit-mapper", str(low), "--flow", str(models / "flow-rl.pt"),
-                                  "--epochs", str(MAPPER_EPOCHS), "-q"]),
         (models / "world-mlp.pt", ["fit-mapper", str(low), "--kind", "mlp", "--epochs", str(MAPPER_EPOCHS), "-q"]),
         (models / "world-mopo.pt", ["fit-mapper", str(low), "--kind", "mopo", "--epochs", str(MAPPER_EPOCHS), "-q"]),
     ]
     if next_target:
         steps.append((models / "world-mlp-next.pt", ["fit-mapper", str(low), "--kind", "mlp", "--target",
                                                      "next", "--epochs", str(MAPPER_EPOCHS), "-q"]))
-    for out, args in steps:
+    steps += [
+        (models / "flow-rl.pt", ["fit-flow", str(low), "--no-graph", "--epochs", str(FLOW_EPOCHS), "-q"]),
+        (models / "world-rl.pt", ["fit-mapper", str(low), "--flow", str(models / "flow-rl.pt"),
+                                  "--epochs", str(MAPPER_EPOCHS), "-q"]),
+    ]
+    for out, args in steps:  # each world's queries right after its fit, so a stopped run has whole answers
         if not out.exists():
             times[f"{env} {out.stem}"] = sh([*MOOD, *args, "-o", str(out)], log)
             print(f"{env}: {out.name} in {times[f'{env} {out.stem}']:.0f} s", flush=True)
+        if out.name.startswith("world-"):
+            query_env(env, root, max_rows, rows, next_target, times)
 
 
-def query_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, log: Path,
-              times: dict[str, float]) -> None:
+def query_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, times: dict[str, float]) -> None:
+    """Every answer's queries whose world exists and whose output does not."""
     d, t = root / env, tag(max_rows)
     (d / f"queries{t}").mkdir(exist_ok=True)
     for label, stem, query in answers(next_target):
+        if not (d / f"models{t}" / f"{stem}.pt").exists():
+            continue
         for src in SOURCES:
             out = d / f"queries{t}" / f"{stem}-{query}-{src}.h5"
             if not out.exists():  # in this process: the stage is `mood counterfactual`, without its start-up
@@ -264,8 +271,7 @@ def main() -> None:
         for env in args.envs:
             log = root / env / "bench.log"
             log.parent.mkdir(parents=True, exist_ok=True)
-            fit_env(env, root, args.max_rows, next_target, log, times)
-            query_env(env, root, args.max_rows, args.rows, next_target, log, times)
+            fit_env(env, root, args.max_rows, args.rows, next_target, log, times)
         timing = root / "report" / "times.json"
         timing.parent.mkdir(exist_ok=True)
         old = json.loads(timing.read_text()) if timing.exists() else {}
