@@ -43,7 +43,8 @@ from mood_cli.stages.counterfactual import CounterfactualConfig, run_counterfact
 MOOD = [sys.executable, "-m", "mood_cli", "--threads", "1"]
 SOURCES = ("random", "shuffled")
 FLOW_EPOCHS, MAPPER_EPOCHS, MAX_ROWS = 100, 50, 100_000
-BINS = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 1.0])  # mean |a* - a| / (high - low)
+BINS = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 1.0])  # action distance: mean |a* - a| / (high - low)
+NEAR = 0.1  # the table's split of the distance
 
 
 def sh(args: list[str], log: Path) -> float:
@@ -190,6 +191,9 @@ def report(root: Path, next_target: bool) -> None:
             for name, mask in (("in", ins), ("out", ~ins)):
                 row[f"s_mae_{name}"] = float(p["s_err"][mask].mean()) if mask.any() else float("nan")
                 row[f"r_mae_{name}"] = float(p["r_err"][mask].mean()) if mask.any() else float("nan")
+            near = p["dist"] < NEAR
+            row["s_mae_near"] = float(p["s_err"][near].mean()) if near.any() else float("nan")
+            row["s_mae_far"] = float(p["s_err"][~near].mean()) if (~near).any() else float("nan")
             row["unusable"] = int(p["unusable"].sum())
             table.append(row)
             idx = np.digitize(p["dist"], BINS[1:-1])
@@ -203,10 +207,12 @@ def report(root: Path, next_target: bool) -> None:
     out.mkdir(exist_ok=True)
     md = io.StringIO()
     md.write("| env | answer | rows (in support) | s' MAE in support | r MAE in support | s' MAE out of support "
-             "| r MAE out of support | unusable |\n|---|---|---|---|---|---|---|---|\n")
+             f"| r MAE out of support | s' MAE, distance < {NEAR} | s' MAE, distance >= {NEAR} | unusable |\n"
+             "|---|---|---|---|---|---|---|---|---|---|\n")
     for r in table:
         md.write(f"| {r['env']} | {r['answer']} | {r['rows']} ({r['in_support_rows']}) | {r['s_mae_in']:.4g} | "
-                 f"{r['r_mae_in']:.4g} | {r['s_mae_out']:.4g} | {r['r_mae_out']:.4g} | {r['unusable']} |\n")
+                 f"{r['r_mae_in']:.4g} | {r['s_mae_out']:.4g} | {r['r_mae_out']:.4g} | {r['s_mae_near']:.4g} | "
+                 f"{r['s_mae_far']:.4g} | {r['unusable']} |\n")
     md.write("\nGoal (in support, MOOD-CRL counterfactual s' MAE <= 0.5 x the best interventional baseline):\n\n")
     for env, (cf, b) in goal.items():
         md.write(f"- {env}: {cf:.4g} vs 0.5 x {b:.4g} = {0.5 * b:.4g}: {'met' if cf <= 0.5 * b else 'not met'} "
