@@ -135,9 +135,11 @@ def test_shipped_mujoco_graphs_are_the_derived_ones(name, env_id):
     assert set(shipped.edges) == set(derived.edges)
 
 
-def test_derive_refuses_a_non_mujoco_env_and_a_bad_threshold(tmp_path):
+def test_derive_writes_the_complete_dag_for_a_non_mujoco_env_and_refuses_a_bad_threshold(tmp_path):
     out = tmp_path / "g.yaml"
-    one_error_line(mood("graph", "derive", "--env", "mood/Grid15x15-v0", "-o", out, cwd=tmp_path), "not a MuJoCo env")
+    assert cli("graph", "derive", "--env", "mood/Grid15x15-v0", "-o", out).exit_code == 0
+    assert "not a MuJoCo env" in out.read_text() and len(load_graph(out).edges) == 9 * 8 // 2
+    out.unlink()
     one_error_line(mood("graph", "derive", "--env", "Hopper-v5", "--threshold", "-1", "-o", out, cwd=tmp_path),
                    "--threshold")
     assert not out.exists()

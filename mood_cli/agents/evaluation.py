@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from mood_cli.envs.real import RealEnv
 from mood_cli.envs.rollouts import Policy, rollout
-from mood_cli.envs.specs import env_spec
+from mood_cli.envs.specs import builtin_spec
 
 __all__ = ["EvalResult", "evaluate_policy", "d4rl_score", "EVAL_SEED"]
 
@@ -37,7 +37,8 @@ def d4rl_score(env_id: str, mean: float, se: float = 0.0) -> tuple[float, float]
     >>> d4rl_score("Hopper-v5", 3234.3)
     (100.0, 0.0)
     """
-    ref = env_spec(env_id).d4rl_reference
+    spec = builtin_spec(env_id)
+    ref = spec.d4rl_reference if spec is not None else None
     if ref is None:
         return None
     low, high = ref

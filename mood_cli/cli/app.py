@@ -35,6 +35,8 @@ Lr = Annotated[float, typer.Option(help="Adam learning rate (paper: 1e-4).")]
 WeightDecay = Annotated[float, typer.Option(help="L2 weight regularisation.")]
 BatchSize = Annotated[int, typer.Option(help="Minibatch size.")]
 CheckpointEvery = Annotated[int, typer.Option(help="Write resume.pt every N epochs (0: never).")]
+EnvModule = Annotated[str | None, typer.Option(help="Import this module first (it registers your env with "
+                                                    "gymnasium); the same as --env MODULE:EnvId.")]
 
 
 def _hidden(text: str) -> tuple[int, ...]:
@@ -57,7 +59,8 @@ def _main(threads: Annotated[int, typer.Option(help="Torch CPU threads (0 = torc
 
 @app.command()
 def collect(
-    env: Annotated[str, typer.Option(help="Gymnasium MuJoCo env id, e.g. InvertedPendulum-v5.")],
+    env: Annotated[str, typer.Option(help="Gymnasium env id with Box spaces, e.g. InvertedPendulum-v5, Ant-v5, "
+                                          "Pendulum-v1, or your own as MODULE:EnvId.")],
     episodes: Annotated[int, typer.Option(help="Episodes the online REINFORCE collector plays.")] = 3000,
     output: Output = Path("data.h5"),
     seed: Seed = 0,
@@ -66,13 +69,14 @@ def collect(
     episodes_per_update: Annotated[int, typer.Option(help="Episodes per policy update.")] = 16,
     exhaustive: Annotated[bool, typer.Option("--exhaustive", help="mood/Grid15x15-v0 only: every (free cell, "
                                                                   "move) pair once, no agent.")] = False,
+    env_module: EnvModule = None,
     quiet: Quiet = False,
 ) -> None:
     """Record every transition of a REINFORCE agent learning online in the real env (HDF5)."""
     from mood_cli.stages.collect import CollectConfig, run_collect
     res = guarded(lambda: run_collect(CollectConfig(env, episodes, str(output), seed, lr, batch_episodes=batch_episodes,
                                                  episodes_per_update=episodes_per_update, quiet=quiet,
-                                                 exhaustive=exhaustive)))
+                                                 exhaustive=exhaustive, env_module=env_module)))
     console.print(f"wrote {res.output}: {res.transitions} transitions, {res.episodes} episodes; mean return "
                   f"first 100 {res.mean_return_first:z.1f}, last 100 {res.mean_return_last:z.1f} "
                   f"({res.steps_per_second:.0f} steps/s)")
@@ -90,11 +94,14 @@ def split(
                                                     "e.g. 45:225.")] = None,
     max_rows: Annotated[int | None, typer.Option(help="Subsample to at most this many transitions.")] = None,
     seed: Seed = 0,
+    env: Annotated[str | None, typer.Option(help="Stamp this env id into a data set that names none (e.g. a "
+                                                 "D4RL file); checked against its dimensions.")] = None,
+    env_module: EnvModule = None,
 ) -> None:
     """Select an episode range (or a state range) of a data set, deterministically from the seed."""
     from mood_cli.stages.split import SplitConfig, run_split
     res = guarded(lambda: run_split(SplitConfig(str(data), str(output), quality, episodes, max_rows, seed,
-                                             states=states)))
+                                             states=states, env=env, env_module=env_module)))
     console.print(f"wrote {res.output}: {res.transitions} transitions from {res.episodes} episodes; "
                   f"top-10% episode return {res.top10_return:z.1f}")
 
@@ -152,6 +159,14 @@ def fit_mapper(
     mopo_arch: Annotated[str, typer.Option(help="MOPO ensemble: published (7 x 4x200 swish, 5 elites) or paper "
                                                 "(1 x 4x512 ELU).")] = "published",
     mopo_penalty: Annotated[float, typer.Option(help="MOPO reward penalty lambda.")] = 1.0,
+    env: Annotated[str | None, typer.Option(help="Env id, where the data set names none (e.g. a D4RL file); "
+                                                 "MODULE:EnvId for your own.")] = None,
+    env_module: EnvModule = None,
+    env_spec: Annotated[Path | None, typer.Option(help="Env spec YAML: variable names, termination ranges and "
+                                                       "time limit of an env mood does not know.")] = None,
+    termination: Annotated[str, typer.Option(help="auto: the built-in or --env-spec rule, else one learned from "
+                                                  "the data's terminals; learn: always learn it.")] = "auto",
+    termination_epochs: Annotated[int, typer.Option(help="Epochs of the learned termination classifier.")] = 100,
     checkpoint_every: CheckpointEvery = 50,
     seed: Seed = 0,
     device: Device = "cpu",
@@ -163,9 +178,15 @@ def fit_mapper(
     res = guarded(lambda: run_fit_mapper(FitMapperConfig(
         str(data), str(output), str(flow) if flow else None, kind, str(test) if test else None, epochs,
         _hidden(hidden), "leaky_relu", lr, weight_decay, batch_size, logp_quantile, mopo_arch, mopo_penalty,
-        seed=seed, device=device, quiet=quiet, checkpoint_every=checkpoint_every, resume=resume)))
+        seed=seed, device=device, quiet=quiet, checkpoint_every=checkpoint_every, resume=resume, env=env,
+        env_module=env_module, env_spec=str(env_spec) if env_spec else None, termination=termination,
+        termination_epochs=termination_epochs)))
     for line in format_errors(res.errors):
         console.print(line)
+    term = res.termination
+    scores = (f": held-out precision {term['precision']:.3f}, recall {term['recall']:.3f}"
+              if term.get("source") == "learned" else "")
+    console.print(f"termination: {term.get('source')}{scores}")
     c = "none (no truncation)" if res.logp_threshold is None else f"{res.logp_threshold:.3f}"
     console.print(f"wrote {res.output}: {res.kind} world, default log-likelihood threshold c = {c}")
 
@@ -174,7 +195,8 @@ def fit_mapper(
 def train_policy(
     output: Output = Path("policy.pt"),
     world: Annotated[Path | None, typer.Option(help="World checkpoint (offline training in the model).")] = None,
-    env: Annotated[str | None, typer.Option(help="Train online in this real env instead (Online).")] = None,
+    env: Annotated[str | None, typer.Option(help="Train online in this real env instead (Online); with --algo "
+                                                 "optidice, the env of a data set that names none.")] = None,
     data: Annotated[Path | None, typer.Option(help="Data set for --algo optidice (model-free, offline).")] = None,
     algo: Annotated[str, typer.Option(help="reinforce, ppo or optidice.")] = "reinforce",
     episodes: Annotated[int, typer.Option(help="Training episodes (paper: REINFORCE 5000, PPO 3000).")] = 5000,
@@ -193,6 +215,7 @@ def train_policy(
     ood_bootstrap: Annotated[bool | None, typer.Option(
         "--ood-bootstrap/--ood-terminal", help="PPO in a model: at an OOD truncation (log p < c) bootstrap from "
         "the value of the rejected next state (default), or end the return there as a termination does.")] = None,
+    env_module: EnvModule = None,
     device: Device = "cpu",
     quiet: Quiet = False,
     resume: Resume = False,
@@ -202,7 +225,7 @@ def train_policy(
     res = guarded(lambda: run_train_policy(TrainPolicyConfig(
         str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
         batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume,
-        setting, ood_bootstrap)))
+        setting, ood_bootstrap, env_module=env_module)))
     console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:z.1f} "
                   f"+- {res.final_real_se:z.1f} (best {res.best_real_return:z.1f})")
 
@@ -216,6 +239,7 @@ def evaluate(
     random: Annotated[bool, typer.Option("--random", help="Evaluate a uniform random policy.")] = False,
     stochastic: Annotated[bool, typer.Option("--stochastic", help="Sample actions instead of the mean.")] = False,
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write the result as JSON.")] = None,
+    env_module: EnvModule = None,
 ) -> None:
     """Run a policy in the real env over seeded episodes; print mean and standard error.
 
@@ -223,7 +247,8 @@ def evaluate(
     """
     from mood_cli.stages.evaluate import EvaluateConfig, run_evaluate
     out = guarded(lambda: run_evaluate(EvaluateConfig(str(policy) if policy else None, env, episodes, seed,
-                                                   random, stochastic, str(json_out) if json_out else None)))
+                                                   random, stochastic, str(json_out) if json_out else None,
+                                                   env_module=env_module)))
     res, score = out.eval, out.d4rl
     normalised = f"; D4RL-normalised score {score[0]:z.1f} +- {score[1]:z.1f}" if score else ""
     typer.echo(f"{out.env_id}: return {res.mean:z.1f} +- {res.se:z.1f} (standard error, {len(res.returns)} "

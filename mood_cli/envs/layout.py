@@ -40,6 +40,7 @@ class ObservationLayout:
     state_names: tuple[str, ...]
     action_names: tuple[str, ...]
     extras: tuple[tuple[str, int], ...]  # (segment label, length) after qvel
+    owners: tuple[tuple[str, int], ...] = ()  # per extra variable: ("body", body id) or ("dof", dof id)
 
     def qpos_index(self, adr: int) -> int | None:
         """Observation index of ``qpos[adr]`` (``None``: not observed)."""
@@ -71,8 +72,9 @@ def joint_coordinates(model: Any) -> tuple[list[str], list[str]]:
     return qpos, qvel
 
 
-def _candidates(env: Any, model: Any, data: Any, dof_names: list[str]) -> list[tuple[str, np.ndarray, list[str]]]:
-    """(label, flat values, names) of every MjData array (and slice) that may follow qvel."""
+def _candidates(env: Any, model: Any, data: Any, dof_names: list[str]) -> list[tuple[str, np.ndarray, list[str],
+                                                                                   list[tuple[str, int]]]]:
+    """(label, flat values, names, owners) of every MjData array (and slice) that may follow qvel."""
     import mujoco
 
     bodies = [_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in range(model.nbody)]
@@ -90,12 +92,14 @@ def _candidates(env: Any, model: Any, data: Any, dof_names: list[str]) -> list[t
             width = arr[s:].reshape(len(arr) - s, -1).shape[1]
             names = [f"{label}_{rows[i]}" + (f"_{k}" if width > 1 else "") for i in range(s, len(arr))
                      for k in range(width)]
-            out.append((f"{label}[{s}:]", arr[s:].reshape(-1), names))
+            owners = [(per, i) for i in range(s, len(arr)) for _ in range(width)]
+            out.append((f"{label}[{s}:]", arr[s:].reshape(-1), names, owners))
     return out
 
 
 def _close(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-5, atol=1e-6))
+    """Equal values, also where the env clips them (Hopper and Walker2d observe qvel clipped to [-10, 10])."""
+    return a.shape == b.shape and any(bool(np.allclose(a, c, rtol=1e-5, atol=1e-6)) for c in (b, np.clip(b, -10, 10)))
 
 
 def observation_layout(env: Any, steps: int = 5, seed: int = 0) -> ObservationLayout | None:
@@ -117,14 +121,15 @@ def observation_layout(env: Any, steps: int = 5, seed: int = 0) -> ObservationLa
         if _close(obs[:len(head)], head):
             rest = _match_extras(obs[len(head):], _candidates(u, model, data, qvel))
             if rest is not None:
-                names = [*qpos[k:], *qvel, *(n for _, _, ns in rest for n in ns)]
-                acts = [_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i, "a") for i in range(model.nu)]
-                return ObservationLayout(k, tuple(names), tuple(acts), tuple((lb, len(v)) for lb, v, _ in rest))
+                names = [*qpos[k:], *qvel, *(n for c in rest for n in c[2])]
+                acts = [f"a_{n}" if (n := mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i)) else f"a{i}"
+                        for i in range(model.nu)]
+                return ObservationLayout(k, tuple(names), tuple(acts), tuple((c[0], len(c[1])) for c in rest),
+                                         tuple(o for c in rest for o in c[3]))
     return None
 
 
-def _match_extras(tail: np.ndarray, cands: list[tuple[str, np.ndarray, list[str]]]
-                  ) -> list[tuple[str, np.ndarray, list[str]]] | None:
+def _match_extras(tail: np.ndarray, cands: list[tuple]) -> list[tuple] | None:
     """Segments of ``cands`` that, in some order, tile ``tail`` exactly (greedy, first match)."""
     found, pos = [], 0
     while pos < len(tail):

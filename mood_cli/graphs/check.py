@@ -34,17 +34,18 @@ def _name_warnings(kind: str, have: tuple[str, ...], want: list[str], env_id: st
             "dimensions match so the graph is usable, but check that each name sits at the right index"]
 
 
-def check_graph(graph: CausalGraph, env_id: str) -> GraphCheck:
+def check_graph(graph: CausalGraph, env_id: str, spec_file: str | None = None) -> GraphCheck:
     """Validate ``graph`` against ``env_id``; raise :class:`MoodError` if it cannot be used there.
 
     Acyclicity, known names and time order are checked when the graph is built; here the
     dimensions must match the env's (an error), names that differ from the env's layout
-    and variables with no edge at all are warnings.
+    and variables with no edge at all are warnings. Any env :func:`~mood_cli.envs.real.env_facts`
+    accepts works (its names from ``spec_file``, the MuJoCo model, or ``s0, s1, ...``).
     """
-    facts = env_facts(env_id)
+    facts = env_facts(env_id, spec_file)
     graph.check_dims(facts["obs_dim"], facts["act_dim"], env_id)
     warnings: list[str] = []
-    if graph.env and graph.env != env_id:
+    if graph.env and graph.env.rpartition(":")[2] != env_id.rpartition(":")[2]:
         warnings.append(f"the graph says env: {graph.env} but is checked against {env_id}")
     warnings += _name_warnings("state", graph.state, facts["state_names"], env_id)
     warnings += _name_warnings("action", graph.action, facts["action_names"], env_id)

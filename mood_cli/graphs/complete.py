@@ -41,14 +41,14 @@ def complete_graph(state: Sequence[str], action: Sequence[str], env: str | None 
                        source="<complete graph>")
 
 
-def write_complete(env_id: str, output: str | Path) -> CausalGraph:
+def write_complete(env_id: str, output: str | Path, spec_file: str | None = None) -> CausalGraph:
     """Write the complete DAG for ``env_id``'s variable names as a graph YAML file (atomically)."""
     from mood_cli.envs.real import env_facts
 
     output = Path(output)
     if output.is_dir():
         raise MoodError(f"output {output} is a folder: pass a file path with -o, e.g. graphs/complete.yaml")
-    facts = env_facts(env_id)
+    facts = env_facts(env_id, spec_file)
     graph = complete_graph(facts["state_names"], facts["action_names"], env=env_id)
     head = (f"# The complete time-ordered DAG for {env_id}: every variable is a parent of every later one\n"
             "# (order: state, action, next state, reward). It encodes no causal knowledge: a flow masked by it\n"

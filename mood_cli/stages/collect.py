@@ -4,27 +4,34 @@ The episodes are numbered in the order they were played, so ``episodes [0, 2000)
 the agent's first 2000 (the paper's low-quality data) and ``[2000, 3000)`` its next 1000.
 With ``exhaustive`` (``mood/Grid15x15-v0`` only) no agent plays: the data holds every
 (free cell, move) pair of the grid once, each a one-step episode, for the paper's grid experiment.
+
+The same seed gives the same data set bytes whatever ``--threads`` says: torch's matmul reductions
+split differently over several threads (a last-bit difference that REINFORCE's updates amplify
+over hundreds of episodes), so collect runs its policy math on one thread and restores the
+setting after. The bytes also depend on the releases of MuJoCo, torch and numpy, recorded in the
+``versions`` attribute (``constraints.txt`` pins the documented ones).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from mood_cli.agents import TrainLoop, make_agent
-from mood_cli.core.artifacts import check_output_path, versions
+from mood_cli.core.artifacts import check_output_path, provenance, versions
 from mood_cli.core.errors import MoodError
 from mood_cli.core.runs import RunDir, progress, run_dir_for
 from mood_cli.data.datasets import TransitionData, save_dataset
 from mood_cli.envs.grid import GRID_ID, exhaustive_transitions
-from mood_cli.envs.real import RealEnv
+from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import EpisodeBatch
-from mood_cli.envs.specs import env_spec
 
 __all__ = ["CollectConfig", "CollectResult", "run_collect"]
 
@@ -41,6 +48,8 @@ class CollectConfig:
     episodes_per_update: int = 16
     quiet: bool = False
     exhaustive: bool = False
+    env_module: str | None = field(default=None, metadata={
+        "help": "Import this module first (it registers your env with gymnasium); the same as --env MODULE:EnvId."})
 
 
 @dataclass
@@ -53,15 +62,33 @@ class CollectResult:
     steps_per_second: float
 
 
+@contextlib.contextmanager
+def one_thread() -> Iterator[None]:
+    """Run torch on one intra-op thread inside the block, whatever the global setting, then restore it."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def run_collect(cfg: CollectConfig) -> CollectResult:
-    env_spec(cfg.env)
+    env_id = resolve_env(None, cfg.env, cfg.env_module)
+    env_facts(env_id)  # Box spaces, finite bounds: one clear error before anything runs
     if cfg.episodes < 1:
         raise MoodError(f"--episodes must be at least 1, got {cfg.episodes}")
     out = check_output_path(cfg.output)
     if cfg.exhaustive:
         return _collect_exhaustive(cfg, out)
+    with one_thread():
+        return _collect(cfg, env_id, out)
+
+
+def _collect(cfg: CollectConfig, env_id: str, out: Path) -> CollectResult:
+    """The online REINFORCE collector (see the module docstring)."""
     torch.manual_seed(cfg.seed)
-    env = RealEnv(cfg.env, cfg.batch_episodes)
+    env = RealEnv(env_id, cfg.batch_episodes)
     agent = make_agent("reinforce", env, {"lr": cfg.lr, "gamma": cfg.gamma,
                                            "batch_episodes": cfg.batch_episodes,
                                            "episodes_per_update": cfg.episodes_per_update})
@@ -91,7 +118,7 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
         bar.advance(batch.n, f"return(last 100) {recent:8.1f}")
 
     t0 = time.time()
-    with progress(f"collect {cfg.env}", cfg.episodes, cfg.quiet) as bar:
+    with progress(f"collect {env_id}", cfg.episodes, cfg.quiet) as bar:
         TrainLoop(env, agent, cfg.episodes, cfg.seed).run(record)
     elapsed = time.time() - t0
     env.close()
@@ -100,8 +127,8 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
         observations=cat["obs"], actions=cat["act"], rewards=cat["rew"], next_observations=cat["nxt"],
         terminals=cat["term"], timeouts=cat["trunc"] & ~cat["term"], episode_index=cat["ep"].astype(np.int64),
         episode_return=cat["ret"], step_index=cat["t"].astype(np.int64),
-        attrs={"env_id": cfg.env, "seed": cfg.seed, "versions": json.dumps(versions()),
-               "provenance": json.dumps({"stage": "collect", "config": asdict(cfg), "inputs": {}})},
+        attrs={"env_id": env_id, "seed": cfg.seed, "versions": json.dumps(versions()),
+               "provenance": json.dumps(provenance("collect", asdict(cfg), {}))},
     )
     save_dataset(data, out)
     res = CollectResult(out, len(data), cfg.episodes, float(np.mean(returns[:100])),

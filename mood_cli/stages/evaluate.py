@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
@@ -11,7 +11,7 @@ from mood_cli.agents.evaluation import EvalResult, d4rl_score, evaluate_policy
 from mood_cli.agents.policy import GaussianPolicy, UniformPolicy
 from mood_cli.core.artifacts import atomic_write, load_checkpoint
 from mood_cli.core.errors import MoodError
-from mood_cli.envs.real import RealEnv, env_facts
+from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 
 __all__ = ["EvaluateConfig", "EvaluateResult", "run_evaluate"]
 
@@ -25,6 +25,8 @@ class EvaluateConfig:
     random: bool = False
     stochastic: bool = False
     json: str | None = None
+    env_module: str | None = field(default=None, metadata={
+        "help": "Import this module first (it registers your env with gymnasium); the same as --env MODULE:EnvId."})
 
 
 @dataclass
@@ -44,12 +46,12 @@ def run_evaluate(cfg: EvaluateConfig) -> EvaluateResult:
     if cfg.random:
         if not cfg.env:
             raise MoodError("--random needs --env ENV")
-        env_id = cfg.env
+        env_id = resolve_env(None, cfg.env, cfg.env_module)
         facts = env_facts(env_id)
         policy = UniformPolicy(torch.tensor(facts["action_low"]), torch.tensor(facts["action_high"]), cfg.seed)
     else:
         blob = load_checkpoint(cfg.policy, "policy")
-        env_id = cfg.env or blob["env_id"]
+        env_id = resolve_env(None, cfg.env, cfg.env_module) if cfg.env else resolve_env(blob["env_id"], None)
         facts = env_facts(env_id)
         pc = blob["policy_config"]
         if (pc["obs_dim"], pc["act_dim"]) != (facts["obs_dim"], facts["act_dim"]):

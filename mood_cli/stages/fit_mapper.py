@@ -7,7 +7,10 @@ With ``U = F(x)`` and ``U~ = F(x~)`` computed once over the data (paper Algorith
 G minimises the L1 loss :math:`\| U - G(\tilde U) \|_1` over the coordinates it predicts
 (those of ``s'`` and ``r`` for a causal flow, all of them otherwise). The world
 checkpoint holds the flow, G, the env's termination rule and time limit, the data's
-episode start states and the default log-likelihood threshold ``c``.
+episode start states and the default log-likelihood threshold ``c``. Where the env's rule is
+unknown (not built in, no ``--env-spec``) it holds a classifier of ``terminals`` on ``s'`` learned
+from the data (:mod:`mood_cli.models.termination`), or no termination when the data has no
+terminal rows.
 """
 
 from __future__ import annotations
@@ -25,8 +28,9 @@ from mood_cli.core.fitting import batched, fit, resolve_device
 from mood_cli.core.resume import clear_resume, load_resume, save_resume
 from mood_cli.core.runs import RunDir, progress, run_dir_for
 from mood_cli.data.datasets import TransitionData, load_dataset
-from mood_cli.envs.real import env_facts
+from mood_cli.envs.real import env_facts, resolve_env
 from mood_cli.models.flows import TupleFlow
+from mood_cli.models.termination import TERMINATION_MODES, termination_rule
 from mood_cli.models.worlds.base import WorldModel, usable
 from mood_cli.models.worlds.flow import FlowWorld, Mapper, perturbed
 from mood_cli.models.worlds.mlp import MLPWorld, mlp_targets
@@ -57,6 +61,17 @@ class FitMapperConfig:
     seed: int = 0
     device: str = "cpu"
     quiet: bool = False
+    env: str | None = field(default=None, metadata={
+        "help": "Env id, where the data set names none (e.g. a D4RL file); MODULE:EnvId for your own."})
+    env_module: str | None = field(default=None, metadata={
+        "help": "Import this module first (it registers your env with gymnasium); the same as --env MODULE:EnvId."})
+    env_spec: str | None = field(default=None, metadata={
+        "help": "Env spec YAML: variable names, termination ranges and time limit of an env mood does not know."})
+    termination: str = field(default="auto", metadata={
+        "help": "auto: the built-in or --env-spec rule, else one learned from the data's terminals; "
+                "learn: always learn it (to measure it against a known rule)."})
+    termination_epochs: int = field(default=100, metadata={
+        "help": "Epochs of the learned termination classifier."})
 
 
 @dataclass
@@ -66,6 +81,7 @@ class FitMapperResult:
     logp_threshold: float | None
     kind: str = "flow"
     fit_summary: dict[str, Any] = field(default_factory=dict)
+    termination: dict[str, Any] = field(default_factory=dict)
 
 
 @torch.no_grad()
@@ -105,11 +121,9 @@ def format_errors(errors: dict[str, dict[str, float]]) -> list[str]:
             for split, e in errors.items()]
 
 
-def world_facts(data: TransitionData, env_id: str | None) -> dict[str, Any]:
-    env_id = env_id or data.env_id
-    if not env_id:
-        raise MoodError("the data set names no env: pass --env with the gymnasium id it was collected on")
-    facts = env_facts(env_id)
+def world_facts(data: TransitionData, cfg: FitMapperConfig, flow_env: str | None = None) -> dict[str, Any]:
+    env_id = resolve_env(data.env_id or flow_env, cfg.env, cfg.env_module, cfg.data)
+    facts = env_facts(env_id, cfg.env_spec)
     if (facts["obs_dim"], facts["act_dim"]) != (data.obs_dim, data.act_dim):
         raise MoodError(f"{env_id} has {facts['obs_dim']} observation and {facts['act_dim']} action dimensions "
                         f"but the data has {data.obs_dim} and {data.act_dim}: pass the env it was collected on")
@@ -123,6 +137,9 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
         raise MoodError("--epochs and --batch-size must be at least 1")
     if (cfg.kind == "flow") != (cfg.flow is not None):
         raise MoodError("--kind flow needs --flow FLOW.pt from `mood fit-flow`; --kind mlp and mopo take none")
+    if cfg.termination not in TERMINATION_MODES or cfg.termination_epochs < 1:
+        raise MoodError(f"--termination must be one of {', '.join(TERMINATION_MODES)} and --termination-epochs "
+                        f"at least 1, got {cfg.termination!r} and {cfg.termination_epochs}")
     out = check_output_path(cfg.output, [p for p in (cfg.data, cfg.flow) if p])
     device = resolve_device(cfg.device)
     data = load_dataset(cfg.data)
@@ -144,6 +161,8 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
     world, extra = BUILDERS[cfg.kind](cfg, data, device, open_run)
     assert run is not None
     world.eval()
+    clf, term = termination_rule(world.facts, data.next_observations, data.terminals, cfg.termination,
+                                 cfg.termination_epochs, cfg.seed, device, run.log)
     errors = {"train": one_step_errors(world, data, cfg.error_rows, device)}
     if test is not None:
         errors["test"] = one_step_errors(world, test, cfg.error_rows, device)
@@ -155,6 +174,7 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
         "logp_threshold": None,
         "one_step_errors": errors,
         "data_sha256": prov["inputs"]["data"]["sha256"],
+        "termination_model": clf,
         **extra,
         "provenance": prov,
     }
@@ -162,7 +182,7 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
     clear_resume(run.path)
     for line in format_errors(errors):
         run.log(line)
-    res = FitMapperResult(out, errors, ckpt["logp_threshold"], cfg.kind, extra.get("fit_summary", {}))
+    res = FitMapperResult(out, errors, ckpt["logp_threshold"], cfg.kind, extra.get("fit_summary", {}), term)
     run.finish({**asdict(res), "output": str(out)})
     return res
 
@@ -179,7 +199,7 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
     if blob["data_sha256"] != sha256_file(cfg.data):
         raise MoodError(f"{cfg.flow} was fitted on another data set than {cfg.data}: fit the mapper on the "
                         "flow's own data (or refit the flow on this one)")
-    facts = world_facts(data, blob.get("env_id"))
+    facts = world_facts(data, cfg, blob.get("env_id"))
     flow = TupleFlow.from_checkpoint(blob).to(device).eval()
     for p in flow.parameters():
         p.requires_grad_(False)
@@ -211,7 +231,7 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
 def build_mlp_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
                     open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
     """The MLP baseline: L1 on standardised (s' - s, r)."""
-    facts = world_facts(data, None)
+    facts = world_facts(data, cfg)
     s, a, s2, r = _tensors(data, device)
     inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r)
     world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.io_statistics(inputs, targets)).to(device)
@@ -230,7 +250,7 @@ def build_mopo_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
     """MOPO: Gaussian ensemble with holdout early stopping; ``--epochs`` is the maximum."""
     if cfg.mopo_arch not in ARCHITECTURES:
         raise MoodError(f"unknown --mopo-arch '{cfg.mopo_arch}': choose one of {', '.join(ARCHITECTURES)}")
-    facts = world_facts(data, None)
+    facts = world_facts(data, cfg)
     s, a, s2, r = _tensors(data, device)
     world = MopoWorld(facts, cfg.mopo_arch, cfg.mopo_penalty).to(device)
     run, state = open_run(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty}")

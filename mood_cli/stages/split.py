@@ -6,12 +6,16 @@ as in the paper. ``--episodes START:STOP`` keeps any range; ``--max-rows N`` sub
 ``states="START:STOP"`` keeps the transitions whose state s_t has a state index in the
 range: on ``mood/Grid15x15-v0`` that is the cell number, so ``45:225`` is the paper's
 training set (every row but the top three) and ``0:45`` its test set.
+
+``env="ENV"`` stamps the env id into a data set that names none (a D4RL file, a third-party
+log), after checking its dimensions against the env, so every later stage finds the env
+with no flags; on a data set that names an env it must agree.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +24,9 @@ from mood_cli.core.artifacts import check_output_path, provenance
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import TransitionData, load_dataset, save_dataset
 from mood_cli.envs.grid import GRID_ID, state_index
+from mood_cli.envs.real import env_facts, resolve_env
 
-__all__ = ["SplitConfig", "SplitResult", "run_split", "parse_range", "state_rows", "QUALITIES"]
+__all__ = ["SplitConfig", "SplitResult", "run_split", "parse_range", "state_rows", "stamp_env", "QUALITIES"]
 
 QUALITIES = {"low": (0, 2000), "medium": (2000, 3000)}
 
@@ -47,6 +52,10 @@ class SplitConfig:
     max_rows: int | None = None
     seed: int = 0
     states: str | None = None
+    env: str | None = field(default=None, metadata={
+        "help": "Stamp this env id into a data set that names none (e.g. a D4RL file); checked against its dims."})
+    env_module: str | None = field(default=None, metadata={
+        "help": "Import this module first (it registers your env with gymnasium); the same as --env MODULE:EnvId."})
 
 
 @dataclass
@@ -71,6 +80,16 @@ def state_rows(data: TransitionData, text: str, source: str) -> np.ndarray:
     return rows
 
 
+def stamp_env(data: TransitionData, source: str, env: str | None, env_module: str | None) -> None:
+    """Set ``data``'s env id from ``--env`` after checking the dimensions (an env it names must agree)."""
+    env_id = resolve_env(data.env_id, env, env_module, source)
+    facts = env_facts(env_id)
+    if (facts["obs_dim"], facts["act_dim"]) != (data.obs_dim, data.act_dim):
+        raise MoodError(f"{env_id} has {facts['obs_dim']} observation and {facts['act_dim']} action dimensions "
+                        f"but {source} has {data.obs_dim} and {data.act_dim}: pass the env it was collected on")
+    data.attrs["env_id"] = env_id
+
+
 def run_split(cfg: SplitConfig) -> SplitResult:
     if sum(x is not None for x in (cfg.quality, cfg.episodes, cfg.states)) != 1:
         raise MoodError("give exactly one of --quality (low, medium), --episodes START:STOP or --states START:STOP")
@@ -80,6 +99,8 @@ def run_split(cfg: SplitConfig) -> SplitResult:
         raise MoodError(f"--max-rows must be at least 1, got {cfg.max_rows}: leave it out to keep every row")
     out = check_output_path(cfg.output, [cfg.data])
     data = load_dataset(cfg.data)
+    if cfg.env is not None or cfg.env_module is not None:
+        stamp_env(data, cfg.data, cfg.env, cfg.env_module)
     if cfg.states is not None:
         rows = state_rows(data, cfg.states, cfg.data)
         return _write(cfg, data, rows, out, {"states": list(parse_range(cfg.states))}, cfg.max_rows)

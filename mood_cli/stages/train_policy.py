@@ -11,7 +11,7 @@ x-axis. The policy checkpoint holds everything the policy needs to act.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ from mood_cli.core.fitting import resolve_device
 from mood_cli.core.resume import clear_resume, load_resume, save_resume
 from mood_cli.core.runs import RunDir, progress, run_dir_for
 from mood_cli.data.datasets import load_dataset
-from mood_cli.envs.real import RealEnv, env_facts
+from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import EpisodeBatch
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.model_env import ModelEnv
@@ -58,6 +58,8 @@ class TrainPolicyConfig:
     resume: bool = False
     setting: str | None = None
     ood_bootstrap: bool | None = None  # PPO: bootstrap at an OOD truncation (None: PPO's default, True)
+    env_module: str | None = field(default=None, metadata={
+        "help": "Import this module first (it registers your env with gymnasium); the same as --env MODULE:EnvId."})
 
 
 @dataclass
@@ -84,11 +86,14 @@ def _check(cfg: TrainPolicyConfig) -> None:
     if cfg.algo not in ALL_ALGOS:
         raise MoodError(f"unknown --algo '{cfg.algo}': choose one of {', '.join(ALL_ALGOS)}")
     if cfg.algo == "optidice":
-        if cfg.data is None or cfg.world or cfg.env:
-            raise MoodError("--algo optidice learns from the data alone: give --data DATA.h5 and no --world/--env")
+        if cfg.data is None or cfg.world:
+            raise MoodError("--algo optidice learns from the data alone: give --data DATA.h5 (and --env only "
+                            "where the data names no env) and no --world")
     elif (cfg.world is None) == (cfg.env is None) or cfg.data:
         raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
                         "--data is for --algo optidice")
+    if cfg.env_module and not cfg.env:
+        raise MoodError("--env-module MODULE needs --env EnvId (the id the module registers)")
     if cfg.ood_bootstrap is not None and cfg.algo != "ppo":
         raise MoodError("--ood-bootstrap/--ood-terminal are PPO's: REINFORCE's Monte-Carlo return never bootstraps "
                         "and OptiDICE has no model; drop the flag or use --algo ppo")
@@ -143,9 +148,7 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     threshold = None
     if cfg.algo == "optidice":
         data = load_dataset(cfg.data)
-        if not data.env_id:
-            raise MoodError(f"{cfg.data} names no env id, so the policy cannot be evaluated: re-collect it")
-        env_id = data.env_id
+        env_id = resolve_env(data.env_id, cfg.env, cfg.env_module, cfg.data)
         facts = env_facts(env_id)
         policy = GaussianPolicy(facts["obs_dim"], facts["act_dim"], facts["action_low"], facts["action_high"])
         ocfg = OptiDICEConfig(**{k: v for k, v in overrides.items() if v is not None})
@@ -159,7 +162,7 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
             c = float("-inf") if threshold is None else threshold
             train_env: Any = ModelEnv(world, blob["start_states"], c, cfg.max_steps, device)
         else:
-            env_id = cfg.env
+            env_id = resolve_env(None, cfg.env, cfg.env_module)
             train_env = RealEnv(env_id, 1)
         agent = make_agent(cfg.algo, train_env, overrides)
         agent.policy.to(device)

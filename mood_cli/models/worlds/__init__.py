@@ -6,7 +6,8 @@ Every kind implements :class:`~mood_cli.models.worlds.base.WorldModel` (``step(s
 - ``mlp`` (:mod:`.mlp`): a deterministic MLP dynamics model;
 - ``mopo`` (:mod:`.mopo`): MOPO's probabilistic ensemble with its uncertainty-penalised reward.
 
-:func:`world_from_checkpoint` rebuilds any of them from its checkpoint dictionary, no flags needed.
+:func:`world_from_checkpoint` rebuilds any of them from its checkpoint dictionary, no flags needed,
+with the termination classifier ``fit-mapper`` learned where the env's rule is unknown.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 from mood_cli.core.errors import MoodError
+from mood_cli.models.termination import TerminationClassifier
 from mood_cli.models.worlds.base import WorldModel
 from mood_cli.models.worlds.flow import FlowWorld
 from mood_cli.models.worlds.mlp import MLPWorld
@@ -30,4 +32,7 @@ def world_from_checkpoint(blob: dict[str, Any]) -> WorldModel:
     if kind not in WORLD_KINDS:
         raise MoodError(f"world kind {kind!r} is not one of {', '.join(WORLD_KINDS)}: the checkpoint was written "
                         "by another program or a newer mood; refit it with `mood fit-mapper`")
-    return WORLD_KINDS[kind].from_checkpoint(blob)
+    world = WORLD_KINDS[kind].from_checkpoint(blob)
+    if blob.get("termination_model") is not None:  # a rule learned from the data by fit-mapper
+        world.termination_model = TerminationClassifier.from_checkpoint(blob["termination_model"])
+    return world

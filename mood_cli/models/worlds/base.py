@@ -2,7 +2,8 @@
 
 Every model (the causal flow of MOOD-CRL and each baseline) implements
 :meth:`WorldModel.predict`; :meth:`WorldModel.step` adds the env's termination rule
-applied to the predicted next state.
+applied to the predicted next state, or the rule learned from the data
+(:mod:`mood_cli.models.termination`) where the world holds one.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from torch import Tensor, nn
 
 from mood_cli.envs.specs import terminated_by
 from mood_cli.models.layers import standardization
+from mood_cli.models.termination import TerminationClassifier
 
 __all__ = ["WorldModel", "EXPLODED", "usable"]
 
@@ -28,6 +30,7 @@ class WorldModel(nn.Module):
         self.generator: torch.Generator | None = None  # for sampling models; set by the env on reset
         self.facts = dict(facts)  # env_id, obs_dim, act_dim, action bounds, termination, max_steps
         self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
+        self.termination_model: TerminationClassifier | None = None  # a learned rule (world_from_checkpoint)
 
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
@@ -58,7 +61,10 @@ class WorldModel(nn.Module):
     @torch.no_grad()
     def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         nxt, r, logp = self.predict(s, a)
-        return nxt, r, terminated_by(self.facts["termination"], nxt), logp
+        done = terminated_by(self.facts.get("termination") or [], nxt)
+        if self.termination_model is not None:
+            done |= self.termination_model.terminated(nxt)
+        return nxt, r, done, logp
 
     def to_checkpoint(self) -> dict[str, Any]:
         raise NotImplementedError
