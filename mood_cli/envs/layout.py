@@ -129,13 +129,13 @@ def observation_layout(env: Any, steps: int = 5, seed: int = 0) -> ObservationLa
     return None
 
 
-def _match_extras(tail: np.ndarray, cands: list[tuple]) -> list[tuple] | None:
-    """Segments of ``cands`` that, in some order, tile ``tail`` exactly (greedy, first match)."""
-    found, pos = [], 0
-    while pos < len(tail):
-        hit = next((c for c in cands if len(c[1]) and _close(tail[pos:pos + len(c[1])], c[1])), None)
-        if hit is None:
-            return None
-        found.append(hit)
-        pos += len(hit[1])
-    return found
+def _match_extras(tail: np.ndarray, cands: list[tuple], pos: int = 0) -> list[tuple] | None:
+    """Segments of ``cands`` that, in some order, tile ``tail[pos:]`` exactly (depth-first, first tiling)."""
+    if pos == len(tail):
+        return []
+    for c in cands:
+        if len(c[1]) and _close(tail[pos:pos + len(c[1])], c[1]):
+            rest = _match_extras(tail, cands, pos + len(c[1]))
+            if rest is not None:
+                return [c, *rest]
+    return None

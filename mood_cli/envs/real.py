@@ -147,6 +147,9 @@ def env_facts(env_id: str, spec_file: str | None = None) -> dict[str, Any]:
 @functools.lru_cache(maxsize=64)
 def _facts(env_id: str, spec_file: str | None) -> dict[str, Any]:
     spec, user = builtin_spec(env_id), load_env_spec(spec_file) if spec_file else None
+    if spec is not None and user is not None:
+        raise MoodError(f"{env_id} is in mood's built-in table, which gives its names and termination rule: "
+                        f"drop --env-spec (it describes envs outside the table)")
     if user is not None and user.env and user.env.rpartition(":")[2] != env_id.rpartition(":")[2]:
         raise MoodError(f"env spec {spec_file} describes {user.env}, not {env_id}: pass the spec of this env")
     env = make_env(env_id)

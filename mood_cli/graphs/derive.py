@@ -476,7 +476,7 @@ def derived_yaml(derived: DerivedGraph) -> str:
         for child, ps in group.parents.items():
             lines += _flow_list(f"  {child}: ", ps)
     text = "\n".join(lines) + "\n"
-    back = CausalGraph.from_dict(yaml.safe_load(text), source=g.source)
+    back = CausalGraph.from_dict(yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)), source=g.source)
     if set(back.edges) != set(g.edges):
         raise MoodError(f"internal error: the YAML of {g.source} does not round-trip")
     return text

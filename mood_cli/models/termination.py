@@ -6,9 +6,11 @@ fits
 .. math:: p(\text{done} \mid s') = \sigma\big(f_\theta((s' - \mu) / \sigma_{s'})\big), \qquad
           \text{done} \iff p > 1/2
 
-by binary cross-entropy on the data's ``(s', terminals)`` rows, holding out a seeded fifth of the rows
-to measure precision and recall, and stores it in the world checkpoint (plain tensors and its
-config); :meth:`~mood_cli.models.worlds.base.WorldModel.step` ORs it with the non-finite check.
+by binary cross-entropy on the data's ``(s', terminals)`` rows, the terminal rows weighted by
+``#negative / #positive`` (terminals are rare: one row per episode at most), then moves the decision
+threshold to the logit that maximises F1 on the training rows. A seeded fifth of the rows is held
+out to measure precision and recall. The classifier goes into the world checkpoint (plain tensors
+and its config); :meth:`~mood_cli.models.worlds.base.WorldModel.step` ORs it with the non-finite check.
 Data without terminal rows gets no termination at all.
 """
 
@@ -37,6 +39,7 @@ class TerminationClassifier(nn.Module):
         self.config = {"obs_dim": obs_dim, "hidden": list(hidden), "activation": activation}
         self.register_buffer("mean", torch.zeros(obs_dim))
         self.register_buffer("std", torch.ones(obs_dim))
+        self.register_buffer("threshold", torch.zeros(()))  # the decision logit
         self.net = mlp(obs_dim, 1, hidden, activation)
 
     def forward(self, s_next: Tensor) -> Tensor:
@@ -45,7 +48,7 @@ class TerminationClassifier(nn.Module):
     @torch.no_grad()
     def terminated(self, s_next: Tensor) -> Tensor:
         """(B,) bool: the classifier says the episode ends at ``s_next``."""
-        return self(s_next) > 0
+        return self(s_next) > self.threshold
 
     def to_checkpoint(self) -> dict[str, Any]:
         return {"config": dict(self.config), "state": {k: v.detach().cpu() for k, v in self.state_dict().items()}}
@@ -65,6 +68,17 @@ def _scores(pred: Tensor, true: Tensor) -> dict[str, float]:
             "held_out_rows": int(len(true)), "held_out_terminals": int(true.sum())}
 
 
+def _best_threshold(logits: Tensor, true: Tensor) -> float:
+    """The logit cut that maximises F1 = 2 TP / (2 TP + FP + FN) on the given rows."""
+    order = torch.argsort(logits, descending=True)
+    hits = true[order].double().cumsum(0)  # TP when the cut keeps the top k + 1 rows
+    k = torch.arange(1, len(order) + 1, device=logits.device, dtype=torch.double)
+    f1 = 2 * hits / (k + true.sum())
+    best = int(torch.argmax(f1))
+    nxt = logits[order[best + 1]] if best + 1 < len(order) else logits[order[best]] - 1
+    return float((logits[order[best]] + nxt) / 2)
+
+
 def fit_termination(s_next: np.ndarray, terminals: np.ndarray, epochs: int, seed: int,
                     device: torch.device | str = "cpu", holdout: float = 0.2
                     ) -> tuple[TerminationClassifier, dict[str, float]]:
@@ -82,14 +96,17 @@ def fit_termination(s_next: np.ndarray, terminals: np.ndarray, epochs: int, seed
     clf.mean.copy_(mean)
     clf.std.copy_(std)
     tr = train.to(device)
-    loss = nn.BCEWithLogitsLoss()
+    pos = float(y[tr].sum())
+    loss = nn.BCEWithLogitsLoss(pos_weight=torch.tensor((len(train) - pos) / max(pos, 1.0), device=device))
 
     def loss_fn(rows: Tensor) -> Tensor:
         idx = tr[rows]
         return loss(clf(x[idx]), y[idx])
 
-    fit(loss_fn, clf.parameters(), len(train), epochs, 256, 1e-3, 0.0, seed, lambda e, v: None, device)
+    fit(loss_fn, clf.parameters(), len(train), epochs, 512, 3e-3, 0.0, seed, lambda e, v: None, device)
     clf.eval()
+    with torch.no_grad():
+        clf.threshold.fill_(_best_threshold(clf(x[tr]), y[tr].bool()))
     te = test.to(device)
     return clf.cpu(), _scores(clf.to(device).terminated(x[te]).cpu(), y[te].bool().cpu()) | {"train_rows": len(train)}
 
