@@ -24,6 +24,8 @@ from mood_cli.graphs.format import load_graph
 
 from .conftest import IP_GRAPH
 
+pytestmark = pytest.mark.filterwarnings("ignore:.*is out of date.*:DeprecationWarning")
+
 TOY = "tests.toy_env:PointMass-v0"
 MUJOCO = sorted(k for k, s in gym.registry.items() if isinstance(s.entry_point, str) and "mujoco" in s.entry_point)
 runner = CliRunner()

@@ -80,8 +80,8 @@ def _best_threshold(logits: Tensor, true: Tensor) -> float:
 
 
 def fit_termination(s_next: np.ndarray, terminals: np.ndarray, epochs: int, seed: int,
-                    device: torch.device | str = "cpu", holdout: float = 0.2
-                    ) -> tuple[TerminationClassifier, dict[str, float]]:
+                    device: torch.device | str = "cpu", holdout: float = 0.2, hidden: tuple[int, ...] = (64, 64),
+                    activation: str = "tanh") -> tuple[TerminationClassifier, dict[str, float]]:
     """Fit the classifier on ``1 - holdout`` of the rows (a seeded split); precision and recall on the rest."""
     gen = torch.Generator().manual_seed(seed)
     n = len(terminals)
@@ -91,7 +91,7 @@ def fit_termination(s_next: np.ndarray, terminals: np.ndarray, epochs: int, seed
     x = torch.as_tensor(s_next, dtype=torch.float32, device=device)
     y = torch.as_tensor(np.asarray(terminals, dtype=np.float32), device=device)
     torch.manual_seed(seed)
-    clf = TerminationClassifier(x.shape[1]).to(device)
+    clf = TerminationClassifier(x.shape[1], hidden, activation).to(device)
     mean, std = standardization(x[train.to(device)])
     clf.mean.copy_(mean)
     clf.std.copy_(std)
