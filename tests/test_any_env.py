@@ -131,6 +131,19 @@ def test_a_d4rl_file_without_an_env_goes_through_every_stage(tmp_path, ip_data):
     assert "InvertedPendulum-v5: return" in cli("evaluate", tmp_path / "policy.pt", "--episodes", 2)
 
 
+def test_a_minari_folder_of_any_env_without_an_env_spec_gets_one_from_split(tmp_path):
+    from .test_minari import write_minari
+
+    cli("--threads", "1", "collect", "--env", "Pendulum-v1", "--episodes", 2, "-o", tmp_path / "p.h5", "-q")
+    folder = write_minari(load_dataset(tmp_path / "p.h5"), tmp_path / "pendulum-minari", "Pendulum-v1")
+    meta = folder / "data" / "metadata.json"
+    meta.write_text(json.dumps({k: v for k, v in json.loads(meta.read_text()).items() if k != "env_spec"}))
+    assert load_dataset(folder).env_id is None
+    cli("split", folder, "--episodes", "0:2", "--env", "Pendulum-v1", "-o", tmp_path / "stamped.h5")
+    stamped = load_dataset(tmp_path / "stamped.h5")
+    assert stamped.env_id == "Pendulum-v1" and len(stamped) == 400
+
+
 def test_bad_envs_and_env_specs_get_one_line(tmp_path, ip_data):
     out = tmp_path / "d.h5"
     for env, needle in (("CartPole-v1", "Discrete"), ("NoSuchEnv-v0", "unknown env id"),

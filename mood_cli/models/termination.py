@@ -7,7 +7,8 @@ fits
           \text{done} \iff p > 1/2
 
 by binary cross-entropy on the data's ``(s', terminals)`` rows, the terminal rows weighted by
-``#negative / #positive`` (terminals are rare: one row per episode at most), then moves the decision
+``#negative / #positive`` (terminals are rare: one row per episode at most), with Adam at 3e-3 for
+two thirds of the epochs and 3e-4 for the last third, then moves the decision
 threshold to the logit that maximises F1 on the training rows. A seeded fifth of the rows is held
 out to measure precision and recall. The classifier goes into the world checkpoint (plain tensors
 and its config); :meth:`~mood_cli.models.worlds.base.WorldModel.step` ORs it with the non-finite check.
@@ -103,7 +104,9 @@ def fit_termination(s_next: np.ndarray, terminals: np.ndarray, epochs: int, seed
         idx = tr[rows]
         return loss(clf(x[idx]), y[idx])
 
-    fit(loss_fn, clf.parameters(), len(train), epochs, 512, 3e-3, 0.0, seed, lambda e, v: None, device)
+    for part, lr in ((epochs - epochs // 3, 3e-3), (epochs // 3, 3e-4)):  # then a tenth of the step: a sharper cut
+        if part:
+            fit(loss_fn, clf.parameters(), len(train), part, 512, lr, 0.0, seed, lambda e, v: None, device)
     clf.eval()
     with torch.no_grad():
         clf.threshold.fill_(_best_threshold(clf(x[tr]), y[tr].bool()))
