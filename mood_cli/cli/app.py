@@ -166,7 +166,7 @@ def fit_mapper(
                                                        "time limit of an env mood does not know.")] = None,
     termination: Annotated[str, typer.Option(help="auto: the built-in or --env-spec rule, else one learned from "
                                                   "the data's terminals; learn: always learn it.")] = "auto",
-    termination_epochs: Annotated[int, typer.Option(help="Epochs of the learned termination classifier.")] = 100,
+    termination_epochs: Annotated[int, typer.Option(help="Epochs of the learned termination classifier.")] = 150,
     checkpoint_every: CheckpointEvery = 50,
     seed: Seed = 0,
     device: Device = "cpu",

@@ -111,7 +111,8 @@ def fit_termination(s_next: np.ndarray, terminals: np.ndarray, epochs: int, seed
     with torch.no_grad():
         clf.threshold.fill_(_best_threshold(clf(x[tr]), y[tr].bool()))
     te = test.to(device)
-    return clf.cpu(), _scores(clf.to(device).terminated(x[te]).cpu(), y[te].bool().cpu()) | {"train_rows": len(train)}
+    scores = _scores(clf.terminated(x[te]).cpu(), y[te].bool().cpu()) | {"train_rows": len(train)}
+    return clf.cpu(), scores
 
 
 def termination_rule(facts: dict[str, Any], s_next: np.ndarray, terminals: np.ndarray, mode: str, epochs: int,

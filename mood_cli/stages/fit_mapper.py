@@ -70,7 +70,7 @@ class FitMapperConfig:
     termination: str = field(default="auto", metadata={
         "help": "auto: the built-in or --env-spec rule, else one learned from the data's terminals; "
                 "learn: always learn it (to measure it against a known rule)."})
-    termination_epochs: int = field(default=100, metadata={
+    termination_epochs: int = field(default=150, metadata={
         "help": "Epochs of the learned termination classifier."})
 
 
