@@ -141,11 +141,13 @@ def env_facts(env_id: str, spec_file: str | None = None) -> dict[str, Any]:
     ``termination`` is ``None`` when neither the built-in table nor ``spec_file`` gives a rule;
     ``termination_source`` says where the rule came from.
     """
-    return copy.deepcopy(_facts(env_id, spec_file))
+    stamp = os.stat(spec_file).st_mtime_ns if spec_file and os.path.isfile(spec_file) else None
+    return copy.deepcopy(_facts(env_id, spec_file, stamp))
 
 
 @functools.lru_cache(maxsize=64)
-def _facts(env_id: str, spec_file: str | None) -> dict[str, Any]:
+def _facts(env_id: str, spec_file: str | None, stamp: int | None) -> dict[str, Any]:
+    """:func:`env_facts`, cached per env id and env spec file version (``stamp``: its mtime)."""
     spec, user = builtin_spec(env_id), load_env_spec(spec_file) if spec_file else None
     if spec is not None and user is not None:
         raise MoodError(f"{env_id} is in mood's built-in table, which gives its names and termination rule: "
