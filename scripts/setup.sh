@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# Create .venv (if missing) and install mood with its test tools. The CPU build of torch
-# 2.13.0 is installed first so that pip does not pull a multi-GB CUDA build.
+# Create .venv (if missing) and install mood with its test tools and Snakemake for the experiment
+# workflow (workflow/Snakefile). The CPU build of torch 2.13.0 is installed first so that pip does
+# not pull a multi-GB CUDA build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check "torch==2.13.0"
-.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[test]"
+.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[test,workflow]"
