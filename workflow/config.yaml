@@ -1,0 +1,85 @@
+# The experiment grid of workflow/Snakefile (env x setting x method x seed) and its budget presets.
+# This file is the one place they are defined: the Snakefile reads it, and examples/Makefile reads its
+# presets' budgets and env table. Any top-level key can be overridden on the command line, e.g.
+#   snakemake -s workflow/Snakefile --cores 2 --config preset=fast envs=[InvertedPendulum] seeds=[0]
+# and so can a single budget of the chosen preset (`--config flow_epochs=500`).
+
+preset: paper   # paper, fast or tiny (below)
+root: null      # the experiment folder; null: runs/<preset>
+archive: null   # where the `archive` rule copies the finished stages' logs; null: results/<preset>
+device: cpu     # cpu or cuda for fit-flow, fit-mapper and train-policy; cuda gives each of their jobs one GPU
+mood: null      # the mood command; null: the one installed beside snakemake's Python, else `mood` on PATH
+
+# --- the grid's axes -------------------------------------------------------------------------------------------
+envs: [InvertedPendulum, Hopper, Walker2d, HalfCheetah]
+settings: [reinforce-low, ppo-low, ppo-medium]   # <algorithm>-<data quality>
+# MOOD-CRL, MOOD-RL, MOPO and MLP run in every setting; Online once per algorithm (real env, no data);
+# OptiDICE once per data quality (model-free, no algorithm)
+methods: [Online, MOOD-CRL, MOOD-RL, MOPO, MLP, OptiDICE]
+seeds: [0, 1, 2]
+
+# Per env: the gymnasium id and the causal graph MOOD-CRL's flow is masked with (MOOD-RL's has none).
+env_specs:
+  InvertedPendulum: {id: InvertedPendulum-v5, graph: graphs/inverted_pendulum.yaml}
+  Hopper: {id: Hopper-v5, graph: graphs/hopper.yaml}
+  Walker2d: {id: Walker2d-v5, graph: graphs/walker.yaml}
+  HalfCheetah: {id: HalfCheetah-v5, graph: graphs/halfcheetah.yaml}
+
+# --- budget presets (docs/results.md states what paper and fast cost) --------------------------------------------
+# collect_episodes: episodes `mood collect` records (seed 0) for every env.
+# low_episodes / medium_episodes: null splits with `--quality low` (episodes [0, 2000)) and `--quality medium`
+#   ([2000, 3000), subsampled to the size of low); START:STOP splits that episode range instead.
+# max_rows: each split subsampled to at most this many transitions (null: all).
+# flow_epochs: fit-flow (MOOD-CRL, MOOD-RL); mapper_epochs: fit-mapper's G, the MLP and MOPO (an upper bound:
+#   MOPO stops early); reinforce_ / ppo_episodes: train-policy's training episodes per algorithm;
+#   optidice_episodes: OptiDICE's (10 gradient steps each); evaluate_episodes: `mood evaluate`'s real episodes.
+presets:
+  paper:
+    collect_episodes: 3000
+    low_episodes: null
+    medium_episodes: null
+    max_rows: null
+    flow_epochs: 2000
+    mapper_epochs: 1000
+    reinforce_episodes: 5000
+    ppo_episodes: 3000
+    optidice_episodes: 3000
+    evaluate_episodes: 20
+  # The paper's data, each split capped at 100,000 transitions (only HalfCheetah's and Walker2d's are larger);
+  # at 600 PPO episodes Online PPO had not learned InvertedPendulum (39), hence 1500.
+  fast:
+    collect_episodes: 3000
+    low_episodes: null
+    medium_episodes: null
+    max_rows: 100000
+    flow_epochs: 100
+    mapper_epochs: 50
+    reinforce_episodes: 1000
+    ppo_episodes: 1500
+    optidice_episodes: 600
+    evaluate_episodes: 20
+  # Seconds per stage, for tests of the workflow itself: its returns mean nothing.
+  tiny:
+    collect_episodes: 150
+    low_episodes: "0:100"
+    medium_episodes: "100:150"
+    max_rows: null
+    flow_epochs: 2
+    mapper_epochs: 2
+    reinforce_episodes: 20
+    ppo_episodes: 20
+    optidice_episodes: 20
+    evaluate_episodes: 5
+
+# --- per-rule resources: memory (MB) and, for cluster executors, the time limit (minutes) ---------------------
+# Sized for the paper preset's largest env (HalfCheetah: 3,000,000 collected transitions, a 2,000,000-row low
+# set). A Slurm profile's set-resources overrides any of them; a stage that runs out of time resumes from its
+# resume.pt when it is started again (workflow/profiles/slurm retries it).
+resources:
+  collect: {mem_mb: 4000, runtime: 120}
+  split: {mem_mb: 6000, runtime: 30}
+  fit_flow: {mem_mb: 8000, runtime: 2880}
+  fit_mapper: {mem_mb: 12000, runtime: 2880}
+  train_policy: {mem_mb: 4000, runtime: 1440}
+  evaluate: {mem_mb: 2000, runtime: 60}
+  report: {mem_mb: 6000, runtime: 30}
