@@ -3,7 +3,7 @@
 Each finished stage's run folder holds ``config.yaml`` (its budget) and ``result.json`` (its
 ``wall_s``); unfinished ones have no ``result.json`` and are left out. A run resumed with an older
 mood restarted its clock; its segments are added up (see :func:`wall_s`). ``--scale-to paper`` also
-gives each stage's time at another preset's budgets (read from ``examples/Makefile``): time is taken
+gives each stage's time at another preset's budgets (read from ``workflow/config.yaml``): time is taken
 as linear in epochs for the model fits and in episodes for the policy runs, a lower bound for the
 policies, whose episodes lengthen as they improve.
 
@@ -22,20 +22,19 @@ from pathlib import Path
 
 import yaml
 
-MAKEFILE = Path(__file__).resolve().parent.parent / "examples" / "Makefile"
-# stage -> the Makefile variable holding its budget (epochs or episodes); collect is not scaled
-BUDGET_VARS = {"flow": "FLOW_EPOCHS", "mapper": "MAPPER_EPOCHS", "mlp": "MAPPER_EPOCHS", "mopo": "MAPPER_EPOCHS",
-               "reinforce": "REINFORCE_EPISODES", "ppo": "PPO_EPISODES", "online-reinforce": "REINFORCE_EPISODES",
-               "online-ppo": "PPO_EPISODES", "optidice": "OPTIDICE_EPISODES"}
+CONFIG = Path(__file__).resolve().parent.parent / "workflow" / "config.yaml"
+# stage -> the preset key holding its budget (epochs or episodes); collect is not scaled
+BUDGET_KEYS = {"flow": "flow_epochs", "mapper": "mapper_epochs", "mlp": "mapper_epochs", "mopo": "mapper_epochs",
+               "reinforce": "reinforce_episodes", "ppo": "ppo_episodes", "online-reinforce": "reinforce_episodes",
+               "online-ppo": "ppo_episodes", "optidice": "optidice_episodes"}
 
 
-def preset_budgets(preset: str, makefile: Path = MAKEFILE) -> dict[str, int]:
-    """The ``NAME ?= value`` budgets of one preset's ``ifeq`` block in the Makefile."""
-    text = makefile.read_text()
-    block = re.search(rf"ifeq \(\$\(PRESET\),{re.escape(preset)}\)\n(.*?)\n(?:else|endif)", text, re.S)
-    if block is None:
-        raise ValueError(f"{makefile} has no preset {preset!r}: use one of its PRESET values (paper, fast)")
-    return {k: int(v) for k, v in re.findall(r"^(\w+) \?= (\d+)$", block.group(1), re.M)}
+def preset_budgets(preset: str, config: Path = CONFIG) -> dict[str, int]:
+    """The whole-number budgets of one of the workflow config's ``presets``."""
+    presets = (yaml.safe_load(config.read_text()) or {}).get("presets") or {}
+    if preset not in presets:
+        raise ValueError(f"{config} has no preset {preset!r}: use one of its presets ({', '.join(presets)})")
+    return {k: v for k, v in presets[preset].items() if isinstance(v, int)}
 
 
 def stage_of(cfg: dict) -> tuple[str, int | None]:
@@ -81,7 +80,7 @@ def cost(root: str) -> dict[str, dict[str, list[tuple[float, int | None]]]]:
     """env -> stage -> [(seconds, budget)] of every finished stage under ``root/ENV/``."""
     base = Path(root)
     if not base.is_dir():
-        raise ValueError(f"{root} is not a folder: pass a grid folder such as runs/fast (examples/Makefile's ROOT)")
+        raise ValueError(f"{root} is not a folder: pass a grid folder such as runs/fast (workflow/config.yaml's root)")
     out: dict[str, dict[str, list[tuple[float, int | None]]]] = defaultdict(lambda: defaultdict(list))
     for result in sorted(base.glob("*/**/result.json")):
         run = result.parent
@@ -97,13 +96,13 @@ def cost(root: str) -> dict[str, dict[str, list[tuple[float, int | None]]]]:
             raise ValueError(f"{run} is not a finished mood run ({exc}): remove it or rerun its stage") from None
         out[result.relative_to(base).parts[0]][stage].append((seconds, budget))
     if not out:
-        raise ValueError(f"{root} holds no finished runs: run examples/Makefile with ROOT={root} first")
+        raise ValueError(f"{root} holds no finished runs: run workflow/Snakefile with --config root={root} first")
     return out
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("root", help="grid folder (examples/Makefile's ROOT), e.g. runs/fast")
+    parser.add_argument("root", help="grid folder (the workflow's root), e.g. runs/fast")
     parser.add_argument("--scale-to", metavar="PRESET", help="also give the time at this preset's budgets")
     args = parser.parse_args(argv)
     try:
@@ -124,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
         total = [0, 0.0, 0.0]  # runs, measured s, scaled s
         for stage, runs in sorted(stages.items()):
             measured = sum(s for s, _ in runs)
-            scaled = sum(s * target[BUDGET_VARS[stage]] / b if b else s for s, b in runs) if target else 0.0
+            scaled = sum(s * target[BUDGET_KEYS[stage]] / b if b else s for s, b in runs) if target else 0.0
             print(row(env, stage, len(runs), measured, scaled))
             total = [total[0] + len(runs), total[1] + measured, total[2] + scaled]
         print(row(env, "**all**", total[0], total[1], total[2], bold="**"))

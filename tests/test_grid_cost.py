@@ -44,13 +44,13 @@ def grid(tmp_path):
     return root
 
 
-def test_stages_are_summed_and_scaled_by_the_makefiles_budgets(tmp_path, capsys):
+def test_stages_are_summed_and_scaled_by_the_workflow_configs_budgets(tmp_path, capsys):
     table = grid_cost.cost(str(grid(tmp_path)))
     assert {k: [s for s, _ in v] for k, v in table["Hopper"].items()} == {
         "collect": [36.0], "flow": [360.0], "mopo": [180.0], "ppo": [350.0, 500.0, 450.0], "online-ppo": [72.0]}
     paper = grid_cost.preset_budgets("paper")
-    assert paper["FLOW_EPOCHS"] == 2000 and paper["PPO_EPISODES"] == 3000
-    assert grid_cost.preset_budgets("fast")["MAPPER_EPOCHS"] == 50
+    assert paper["flow_epochs"] == 2000 and paper["ppo_episodes"] == 3000
+    assert grid_cost.preset_budgets("fast")["mapper_epochs"] == 50
     grid_cost.main([str(tmp_path / "fast"), "--scale-to", "paper"])
     out = capsys.readouterr().out
     assert "| Hopper | flow | 1 | 0.10 | 2.0 |" in out  # 360 s at 100 epochs -> 7200 s at 2000
