@@ -1,5 +1,5 @@
-"""examples/Makefile: one cell pulls in exactly its shared stages, and the grid OOD experiment runs as one
-command at a tiny budget and is not rebuilt by a rerun."""
+"""examples/Makefile: one env and one method chained from data to evaluation with workflow/config.yaml's
+budgets, and the grid OOD experiment as one command at a tiny budget that a rerun does not rebuild."""
 
 import os
 import shutil
@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+import yaml
 
 from .conftest import ROOT
 
@@ -19,26 +20,51 @@ def make(*args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
 
 
-def test_one_cell_builds_data_split_flow_world_then_policy(tmp_path):
-    out = make("-n", "PRESET=fast", f"ROOT={tmp_path}", "MOOD=mood", f"{tmp_path}/Hopper/ppo-low/MOOD-CRL/seed0.pt")
+def commands(*args: str) -> list[str]:
+    """The mood commands ``make -n`` would run (budgets read with this interpreter)."""
+    out = make("-n", "MOOD=mood", f"PYTHON={sys.executable}", *args)
     assert out.returncode == 0, out.stderr
-    cmds = [line.split()[1] for line in out.stdout.splitlines() if line.startswith("mood ")]
-    assert cmds == ["collect", "split", "fit-flow", "split", "fit-mapper", "train-policy"]
-    assert "--epochs 100" in out.stdout and "--episodes 1500" in out.stdout  # the fast preset's budgets
+    return [line for line in out.stdout.splitlines() if line.startswith("mood ")]
 
 
-def test_unpack_regenerates_the_envs_data_sets_before_putting_the_pack_back(tmp_path):
-    out = make("-n", "ENVS=Hopper", f"ROOT={tmp_path}", "MOOD=mood", "PYTHON=python", "unpack")
-    assert out.returncode == 0, out.stderr
-    cmds = [" ".join(line.split()[:2]) for line in out.stdout.splitlines()]
-    assert cmds == ["mood collect", "mood split", "mood split", "python scripts/carry_runs.py"]
-    assert out.stdout.splitlines()[-1].endswith(f"unpack results/paper-pack {tmp_path}")
+def test_one_chain_builds_data_splits_flow_world_policy_then_evaluates(tmp_path):
+    cmds = commands("PRESET=fast", f"ROOT={tmp_path}", "ENV=Hopper", "SETTING=ppo-low")
+    assert [c.split()[1] for c in cmds] == ["collect", "split", "fit-flow", "split", "fit-mapper", "train-policy",
+                                            "evaluate"]
+    assert cmds[-1] == (f"mood evaluate {tmp_path}/Hopper/ppo-low/MOOD-CRL/seed0.pt --episodes 20 "
+                        f"--json {tmp_path}/Hopper/ppo-low/MOOD-CRL/seed0.eval.json")  # the workflow's path
+    assert "--graph graphs/hopper.yaml --epochs 100" in cmds[2] and "--algo ppo --episodes 1500" in cmds[5]
+    assert all("--resume" in c for c in cmds if c.split()[1] in ("fit-flow", "fit-mapper", "train-policy"))
+
+
+@pytest.mark.parametrize("preset", ["paper", "fast", "tiny"])
+def test_the_budgets_are_the_presets_of_the_workflow_config(tmp_path, preset):
+    b = yaml.safe_load((ROOT / "workflow" / "config.yaml").read_text())["presets"][preset]
+    cmds = commands(f"PRESET={preset}", f"ROOT={tmp_path}", "METHOD=MOOD-RL", "SETTING=reinforce-medium")
+    assert f"--episodes {b['collect_episodes']} --seed 0" in cmds[0]
+    low = f"--episodes {b['low_episodes']}" if b["low_episodes"] else "--quality low"
+    rows = f" --max-rows {b['max_rows']}" if b["max_rows"] else ""
+    assert any(f"{low}{rows} --seed 0 -o {tmp_path}/InvertedPendulum/low.h5" in " ".join(c.split()) for c in cmds)
+    assert f"--no-graph --epochs {b['flow_epochs']} " in cmds[2]
+    assert f"--epochs {b['mapper_epochs']} --test {tmp_path}/InvertedPendulum/low.h5" in cmds[4]
+    assert f"--algo reinforce --episodes {b['reinforce_episodes']} " in cmds[5]
+    assert f"--episodes {b['evaluate_episodes']} --json" in cmds[6]
+    assert f"--epochs {b['flow_epochs'] + 1} " in commands(f"PRESET={preset}", f"ROOT={tmp_path}", "METHOD=MOOD-RL",
+                                                           f"FLOW_EPOCHS={b['flow_epochs'] + 1}")[2]
+
+
+def test_an_unknown_preset_env_or_method_stops_with_one_message():
+    for arg, message in [("PRESET=slow", "cannot read PRESET 'slow'"), ("ENV=Ant", "ENV 'Ant'"),
+                         ("METHOD=Online", "METHOD must be MOOD-CRL, MOOD-RL, MOPO or MLP"),
+                         ("SETTING=ppo", "SETTING must be ALGO-QUALITY")]:
+        out = make("-n", f"PYTHON={sys.executable}", arg)
+        assert out.returncode != 0 and message in out.stderr, out.stderr
 
 
 @pytest.mark.slow
 def test_grid_ood_target_runs_the_experiment_and_a_rerun_does_nothing(tmp_path):
     args = ["grid-ood", f"GRID_ROOT={tmp_path}", "GRID_FLOW_EPOCHS=2", "GRID_MAPPER_EPOCHS=2",
-            f"MOOD={sys.executable} -m mood_cli --threads 1"]
+            f"MOOD={sys.executable} -m mood_cli --threads 1", f"PYTHON={sys.executable}"]
     first = make(*args)
     assert first.returncode == 0, first.stdout + first.stderr
     table = (tmp_path / "report" / "grid_errors.md").read_text()
