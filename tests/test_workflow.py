@@ -99,8 +99,8 @@ def test_a_tiny_grid_runs_to_its_report_through_the_cluster_executor_and_a_rerun
     assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr
 
 
-def mood_processes(marker: str) -> list[int]:
-    """Pids of running mood stages whose command line contains ``marker``."""
+def fit_flow_processes(marker: str) -> list[int]:
+    """Pids of running fit-flow stages whose command line contains ``marker``."""
     pids = []
     for proc in Path("/proc").iterdir():
         try:
@@ -125,7 +125,7 @@ def test_a_killed_training_job_keeps_its_run_folder_and_the_next_run_resumes_it(
     while not (run_dir / "resume.pt").exists():  # the fit's first checkpoint (every 50 epochs)
         assert first.poll() is None and time.time() - t0 < 120, "no checkpoint appeared"
         time.sleep(0.05)
-    for pid in mood_processes(str(tmp_path)):
+    for pid in fit_flow_processes(str(tmp_path)):
         os.kill(pid, signal.SIGKILL)  # the stage dies as on a lost node or at a time limit
     log, _ = first.communicate(timeout=60)
     assert first.returncode != 0 and "Error in rule fit_flow" in log, log

@@ -72,8 +72,8 @@ presets:
     evaluate_episodes: 5
 
 # --- per-rule resources: memory (MB) and, for cluster executors, the time limit (minutes) ---------------------
-# Sized for the paper preset's largest env (HalfCheetah: 3,000,000 collected transitions, a 2,000,000-row low
-# set). A Slurm profile's set-resources overrides any of them; a stage that runs out of time resumes from its
+# Estimates for the paper preset's largest env, from its data sizes (HalfCheetah: 3,000,000 collected
+# transitions, about 0.6 GB in memory; a 2,000,000-row low set), not measured peaks. A Slurm profile's set-resources overrides any of them; a stage that runs out of time resumes from its
 # resume.pt when it is started again (workflow/profiles/slurm retries it).
 resources:
   collect: {mem_mb: 4000, runtime: 120}
