@@ -21,6 +21,7 @@ git show "$GRID_COMMIT:examples/Makefile" > "$OUT/grid.mk" || {
   exit 2
 }
 seconds() { date +%s.%N; }
+load() { cut -d' ' -f1 /proc/loadavg 2>/dev/null || echo -; }
 targets=()
 for seed in $SEEDS; do
   for method in MOOD-CRL MLP; do
@@ -28,22 +29,30 @@ for seed in $SEEDS; do
   done
 done
 
-t0=$(seconds)
+l0=$(load); t0=$(seconds)
 make -f "$OUT/grid.mk" -j2 PRESET=fast ROOT="$OUT/make" MOOD="$MOOD" "${targets[@]}" > "$OUT/make.log" 2>&1
 make -f "$OUT/grid.mk" PRESET=fast ROOT="$OUT/make" MOOD="$MOOD" report >> "$OUT/make.log" 2>&1
-t1=$(seconds)
+t1=$(seconds); l1=$(load)
 .venv/bin/snakemake -s workflow/Snakefile --cores 2 --config preset=fast root="$OUT/workflow" \
   envs=[InvertedPendulum] settings=[reinforce-low] methods=[MOOD-CRL,MLP] "seeds=[${SEEDS// /,}]" \
   > "$OUT/workflow.log" 2>&1
-t2=$(seconds)
+t2=$(seconds); l2=$(load)
 
 cmp -s <(grep -v "^$" "$OUT/make/report/results.csv") <(grep -v "^$" "$OUT/workflow/report/results.csv") \
   && same="the same results.csv" || same="DIFFERENT results.csv (see $OUT/*/report/)"
-python3 - "$t0" "$t1" "$t2" "$same" <<'EOF'
+python3 - "$OUT" "$t0" "$t1" "$t2" "$l0" "$l1" "$l2" "$same" <<'EOF'
+import json
 import sys
-t0, t1, t2 = map(float, sys.argv[1:4])
+from pathlib import Path
+
+out, (t0, t1, t2), (l0, l1, l2), same = Path(sys.argv[1]), map(float, sys.argv[2:5]), sys.argv[5:8], sys.argv[8]
+# the stages' own time (result.json's wall_s: collect, fits, policies): on a shared machine it moves with the
+# load, so wall / stages compares the two orchestrations with that drift divided out
+stages = {half: sum(json.loads(p.read_text())["wall_s"] for p in (out / half).rglob("result.json"))
+          for half in ("make", "workflow")}
 make, wf = t1 - t0, t2 - t1
-print(f"make -j2:             {make:7.1f} s")
-print(f"snakemake --cores 2:  {wf:7.1f} s")
-print(f"workflow / make:      {wf / make:7.3f}   ({sys.argv[4]})")
+print(f"make -j2:             {make:7.1f} s wall, stages {stages['make']:7.1f} s, load average {l0} -> {l1}")
+print(f"snakemake --cores 2:  {wf:7.1f} s wall, stages {stages['workflow']:7.1f} s, load average {l1} -> {l2}")
+print(f"workflow / make:      {wf / make:7.3f} wall, {(wf / stages['workflow']) / (make / stages['make']):.3f} "
+      f"wall per stage-second   ({same})")
 EOF
