@@ -1,8 +1,20 @@
 """Policy-learning algorithms. Each knows only the :class:`~mood_cli.envs.rollouts.BatchEnv` protocol,
-never whether it runs in the real env or in a learned world model."""
+never whether it runs in the real env or in a learned world model.
 
-from mood_cli.agents.ppo import PPO, PPOConfig
-from mood_cli.agents.reinforce import Reinforce, ReinforceConfig
-from mood_cli.agents.training import ALGOS, TrainLoop, make_agent
+The names below are imported on first use, so that :mod:`mood_cli.agents.configs` (torch-free) can be
+read by the command line without importing torch.
+"""
+
+from importlib import import_module
+from typing import Any
 
 __all__ = ["PPO", "PPOConfig", "Reinforce", "ReinforceConfig", "ALGOS", "TrainLoop", "make_agent"]
+
+_HOME = {"PPO": "ppo", "PPOConfig": "configs", "Reinforce": "reinforce", "ReinforceConfig": "configs",
+         "ALGOS": "training", "TrainLoop": "training", "make_agent": "training"}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(f"{__name__}.{_HOME[name]}"), name)

@@ -12,33 +12,22 @@ with :math:`f^*(y) = e^y - 1` for :math:`y < 0` and :math:`y^2/2 + y` otherwise;
 weighted behaviour cloning, :math:`\max_\pi E_D[w^*(s, a) \log \pi(a | s)]`.
 Observations are standardised, rewards standardised then scaled by 0.1, p0 is the
 data's episode start states, as in the OptiDICE paper's official implementation.
+Each call of :meth:`OptiDICE.train` reports the mean over its steps of the three losses, the
+normaliser :math:`\lambda` and the mean, standard deviation and maximum of the weights ``w``.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 from torch.nn import functional as F
 
+from mood_cli.agents.configs import OptiDICEConfig
 from mood_cli.agents.policy import GaussianPolicy
 from mood_cli.data.datasets import TransitionData
 from mood_cli.models.layers import mlp, standardization
 
 __all__ = ["OptiDICEConfig", "OptiDICE", "soft_chi2_conjugate"]
-
-
-@dataclass
-class OptiDICEConfig:
-    alpha: float = 0.1
-    gamma: float = 0.99
-    lr: float = 3e-4
-    hidden: tuple[int, ...] = (256, 256)
-    batch_size: int = 512
-    reward_scale: float = 0.1
-    steps_per_episode: int = 10
-    batch_episodes: int = 10
 
 
 def soft_chi2_conjugate(y: Tensor) -> Tensor:
@@ -50,7 +39,7 @@ class OptiDICE:
     """Trains ``policy`` from a data set; :meth:`train` runs gradient steps, no env needed."""
 
     name = "optidice"
-    stat_keys = ("nu_loss", "e_loss", "policy_loss", "w_mean")
+    stat_keys = ("nu_loss", "e_loss", "policy_loss", "w_mean", "w_std", "w_max", "lambda")
 
     def __init__(self, policy: GaussianPolicy, data: TransitionData, config: OptiDICEConfig,
                  device: torch.device | str = "cpu") -> None:
@@ -106,7 +95,8 @@ class OptiDICE:
             policy_loss.backward()
             self.opt_pi.step()
             for k, v in (("nu_loss", nu_loss), ("e_loss", e_loss), ("policy_loss", policy_loss),
-                         ("w_mean", w.mean())):
+                         ("w_mean", w.mean()), ("w_std", w.std(unbiased=False)), ("w_max", w.max()),
+                         ("lambda", self.lam)):
                 out[k] += v.item() / steps
         return out
 

@@ -12,35 +12,32 @@ as REINFORCE's Monte-Carlo return has none). Then ``epochs`` passes of minibatch
 with the advantages standardised per minibatch, separate Adam optimisers for the policy
 and the critic (the paper: 1e-4 and 3e-3), and the global gradient norm clipped to 0.5.
 The critic reads the policy's observation normaliser, which is saved with the policy.
+
+Each update reports what CleanRL's PPO logs, averaged over its minibatches: the policy and value
+losses, the policy's entropy, the approximate KL :math:`E[(\rho - 1) - \log \rho]`, the fraction of
+ratios outside the clip range, and the explained variance :math:`1 - Var[\hat R - V] / Var[\hat R]`
+of the critic's values before the update.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
 import torch
 from torch import Tensor
 
+from mood_cli.agents.configs import PPOConfig
 from mood_cli.agents.policy import GaussianPolicy
 from mood_cli.envs.rollouts import EpisodeBatch
 from mood_cli.models.layers import mlp
 
-__all__ = ["PPOConfig", "PPO", "gae"]
+__all__ = ["PPOConfig", "PPO", "gae", "explained_variance"]
 
 
-@dataclass
-class PPOConfig:
-    lr: float = 1e-4
-    critic_lr: float = 3e-3
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip: float = 0.2
-    epochs: int = 2
-    minibatch_size: int = 256
-    max_grad_norm: float = 0.5
-    hidden: tuple[int, ...] = (64, 64)
-    batch_episodes: int = 10
-    ood_bootstrap: bool = True  # False: an OOD truncation ends the return like a termination
+def explained_variance(predicted: Tensor, target: Tensor) -> float:
+    r""":math:`1 - Var[y - \hat y] / Var[y]` (NaN when the targets do not vary), as CleanRL logs it."""
+    var = target.var(unbiased=False).item()
+    return float("nan") if var == 0 else 1 - (target - predicted).var(unbiased=False).item() / var
 
 
 def gae(rewards: Tensor, values: Tensor, next_values: Tensor, terminated: Tensor, mask: Tensor,
@@ -61,6 +58,7 @@ class PPO:
     """Clipped-surrogate PPO with a separate (64, 64) critic."""
 
     name = "ppo"
+    stat_keys = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "explained_variance")
 
     def __init__(self, policy: GaussianPolicy, config: PPOConfig) -> None:
         self.policy, self.config = policy, config
@@ -84,13 +82,15 @@ class PPO:
             old_logp = self.policy.log_prob(obs, raw)
             adv, returns = adv[batch.mask], returns[batch.mask]
         n = obs.shape[0]
-        stats = {"policy_loss": 0.0, "value_loss": 0.0, "clip_fraction": 0.0}
+        stats = dict.fromkeys(self.stat_keys[:-1], 0.0)
         steps = 0
         for _ in range(cfg.epochs):
             for idx in torch.randperm(n, device=obs.device).split(cfg.minibatch_size):
                 a = adv[idx]
                 a = (a - a.mean()) / (a.std(unbiased=False) + 1e-8) if len(idx) > 1 else a * 0
-                ratio = torch.exp(self.policy.log_prob(obs[idx], raw[idx]) - old_logp[idx])
+                log_ratio = self.policy.log_prob(obs[idx], raw[idx]) - old_logp[idx]
+                ratio = torch.exp(log_ratio)
+                entropy = self.entropy()  # before the step, as CleanRL measures it
                 policy_loss = -torch.min(ratio * a, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * a).mean()
                 value_loss = 0.5 * ((self.value(obs[idx]) - returns[idx]) ** 2).mean()
                 self.opt.zero_grad()
@@ -100,11 +100,19 @@ class PPO:
                 torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm)
                 self.opt.step()
                 self.critic_opt.step()
-                stats["policy_loss"] += policy_loss.item()
-                stats["value_loss"] += value_loss.item()
-                stats["clip_fraction"] += ((ratio - 1).abs() > cfg.clip).float().mean().item()
+                with torch.no_grad():
+                    stats["policy_loss"] += policy_loss.item()
+                    stats["value_loss"] += value_loss.item()
+                    stats["entropy"] += entropy
+                    stats["approx_kl"] += ((ratio - 1) - log_ratio).mean().item()
+                    stats["clip_fraction"] += ((ratio - 1).abs() > cfg.clip).float().mean().item()
                 steps += 1
-        return {k: v / max(steps, 1) for k, v in stats.items()}
+        out = {k: v / max(steps, 1) for k, v in stats.items()}
+        return {**out, "explained_variance": explained_variance(values[batch.mask], returns)}
+
+    def entropy(self) -> float:
+        """The policy's entropy, the same in every state: sum_i (1 + log 2 pi) / 2 + log sigma_i."""
+        return float((0.5 * (1 + math.log(2 * math.pi)) + self.policy.log_std.detach()).sum())
 
     def state_dict(self) -> dict:
         return {"policy": self.policy.state_dict(), "critic": self.critic.state_dict(),

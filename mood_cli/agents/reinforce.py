@@ -6,30 +6,20 @@ batch (the baseline: an episode that lasted longer than its batch-mates gets pos
 advantages), and the policy takes one Adam step on
 ``-mean_t log pi(a_t | s_t) A_t`` per ``episodes_per_update`` episodes. With the
 default of 1 it keeps the classic one-update-per-episode schedule that the paper's
-learning rate (1e-4) belongs to.
+learning rate (1e-4) belongs to. Each update reports its mean loss and the baseline: the
+mean and standard deviation of ``G_t`` it standardised with.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from torch import Tensor
 
+from mood_cli.agents.configs import ReinforceConfig
 from mood_cli.agents.policy import GaussianPolicy
 from mood_cli.envs.rollouts import EpisodeBatch
 
 __all__ = ["ReinforceConfig", "Reinforce", "discounted_returns"]
-
-
-@dataclass
-class ReinforceConfig:
-    lr: float = 1e-4
-    gamma: float = 0.99
-    hidden: tuple[int, ...] = (64, 64)
-    batch_episodes: int = 50
-    episodes_per_update: int = 1
-    max_grad_norm: float = 10.0
 
 
 def discounted_returns(rewards: Tensor, mask: Tensor, gamma: float) -> Tensor:
@@ -46,6 +36,7 @@ class Reinforce:
     """Monte-Carlo policy gradient with a standardised-return baseline."""
 
     name = "reinforce"
+    stat_keys = ("loss", "return_mean", "return_std")
 
     def __init__(self, policy: GaussianPolicy, config: ReinforceConfig) -> None:
         self.policy, self.config = policy, config
@@ -56,7 +47,8 @@ class Reinforce:
         self.policy.norm.update(batch.episode_major(batch.obs))
         g = discounted_returns(batch.rewards, batch.mask, cfg.gamma)
         valid = g[batch.mask]
-        adv_all = (g - valid.mean()) / (valid.std(unbiased=False) + 1e-8)
+        mean, std = valid.mean(), valid.std(unbiased=False)
+        adv_all = (g - mean) / (std + 1e-8)
         losses = []
         for start in range(0, batch.n, cfg.episodes_per_update):
             cols = slice(start, start + cfg.episodes_per_update)
@@ -69,7 +61,7 @@ class Reinforce:
             torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
             self.opt.step()
             losses.append(loss.item())
-        return {"loss": sum(losses) / len(losses)}
+        return {"loss": sum(losses) / len(losses), "return_mean": mean.item(), "return_std": std.item()}
 
     def state_dict(self) -> dict:
         return {"policy": self.policy.state_dict(), "opt": self.opt.state_dict()}

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
 import torch
 
+from mood_cli.agents.base import RolloutAgent
 from mood_cli.agents.policy import GaussianPolicy
 from mood_cli.agents.ppo import PPO, PPOConfig
 from mood_cli.agents.reinforce import Reinforce, ReinforceConfig
@@ -24,7 +26,7 @@ def episode_seed(seed: int, episode: int) -> int:
     return seed * 1_000_003 + episode
 
 
-def make_agent(algo: str, env: BatchEnv, overrides: dict[str, Any] | None = None) -> Any:
+def make_agent(algo: str, env: BatchEnv, overrides: dict[str, Any] | None = None) -> RolloutAgent:
     """Build an algorithm and a fresh policy sized for ``env``; ``overrides`` set config fields."""
     if algo not in ALGOS:
         raise MoodError(f"unknown algorithm '{algo}': choose one of {', '.join(ALGOS)}")
@@ -41,11 +43,12 @@ class TrainLoop:
     """Train ``agent`` for ``episodes`` episodes in ``env``, ``agent.config.batch_episodes`` at a time.
 
     ``on_batch(episodes_done, batch, stats)`` is called after every update; it is where
-    stages record data, evaluate in the real env and write metrics.
+    stages record data, evaluate in the real env and write metrics. A non-finite loss (a statistic
+    named ``*loss``) stops the run with a clear error.
     """
 
     env: BatchEnv
-    agent: Any
+    agent: RolloutAgent
     episodes: int
     seed: int
     device: torch.device | str = "cpu"
@@ -58,7 +61,7 @@ class TrainLoop:
             batch = rollout(self.env, self.agent.policy, n, episode_seed(self.seed, done), device=self.device)
             stats = self.agent.update(batch)
             for k, v in stats.items():
-                if not torch.isfinite(torch.tensor(v)):
+                if k.endswith("loss") and not math.isfinite(v):
                     raise MoodError(f"training diverged at episode {done + n} ({k} = {v}): "
                                     "lower the learning rate")
             done += n

@@ -20,7 +20,9 @@ from mood_cli.core.errors import MoodError
 __all__ = ["RESUME_FILE", "save_resume", "load_resume", "resume_key", "clear_resume"]
 
 RESUME_FILE = "resume.pt"
-_IGNORED = {"quiet", "resume", "device", "checkpoint_every"}
+#: What may differ between a run and its resume: verbosity, device, checkpointing, where scalars are also
+#: written, and ``no_graph`` (implied by ``graph`` being None).
+_IGNORED = {"quiet", "resume", "device", "checkpoint_every", "tensorboard", "no_graph"}
 
 
 def resume_key(config: dict[str, Any]) -> dict[str, Any]:
@@ -45,7 +47,8 @@ def load_resume(run_dir: Path, config: dict[str, Any]) -> dict[str, Any] | None:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:  # noqa: BLE001
         raise MoodError(f"{path} is damaged: delete it and rerun without --resume") from None
-    saved = {k: v for k, v in (blob.get("key") or {}).items() if v != "None"}  # older files kept unset ones
+    saved = {k: v for k, v in (blob.get("key") or {}).items()  # older files kept unset ones
+             if v != "None" and k not in _IGNORED}
     if saved != resume_key(config):
         raise MoodError(f"{path} was written by a run with other options: rerun with the same options, "
                         "or without --resume to start over")

@@ -1,15 +1,44 @@
-"""Summary statistics used wherever runs are aggregated.
+"""Summary statistics used wherever runs and episodes are aggregated.
+
+>>> mean_se([1.0, 2.0, 3.0])
+(2.0, 0.5773502691896257)
+>>> means = WindowMeans(("loss",))
+>>> means.add({"loss": 1.0}); means.add({"loss": 3.0})
+>>> means.pop(), means.pop()
+({'loss': 2.0}, {'loss': nan})
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 
-__all__ = ["mean_se"]
+__all__ = ["mean_se", "WindowMeans"]
 
 
-def mean_se(xs: list[float]) -> tuple[float, float]:
+def mean_se(xs: Sequence[float]) -> tuple[float, float]:
+    """Mean and standard error ``sqrt(sum (x - m)^2 / (n - 1) / n)`` (0 for a single value)."""
     m = sum(xs) / len(xs)
     if len(xs) < 2:
         return m, 0.0
     return m, math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
+
+
+class WindowMeans:
+    """Means of named statistics over the updates since the last :meth:`pop` (NaN where there were none)."""
+
+    def __init__(self, keys: Iterable[str]) -> None:
+        self.keys = tuple(keys)
+        self._sums = dict.fromkeys(self.keys, 0.0)
+        self._count = 0
+
+    def add(self, stats: Mapping[str, float]) -> None:
+        for k in self.keys:
+            self._sums[k] += float(stats[k])
+        self._count += 1
+
+    def pop(self) -> dict[str, float]:
+        out = {k: (s / self._count if self._count else math.nan) for k, s in self._sums.items()}
+        self._sums = dict.fromkeys(self.keys, 0.0)
+        self._count = 0
+        return out

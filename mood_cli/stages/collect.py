@@ -16,31 +16,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mood_cli.agents import TrainLoop, make_agent
+from mood_cli.agents.training import TrainLoop, make_agent
 from mood_cli.core.artifacts import check_output_path, versions
 from mood_cli.core.errors import MoodError
-from mood_cli.core.runs import RunDir, progress, run_dir_for
+from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, save_dataset
 from mood_cli.envs.grid import GRID_ID, exhaustive_transitions
 from mood_cli.envs.real import RealEnv
 from mood_cli.envs.rollouts import EpisodeBatch
 from mood_cli.envs.specs import env_spec
+from mood_cli.stages.configs import CollectConfig
 
 __all__ = ["CollectConfig", "CollectResult", "run_collect"]
-
-
-@dataclass
-class CollectConfig:
-    env: str
-    episodes: int
-    output: str
-    seed: int = 0
-    lr: float = 3e-4
-    gamma: float = 0.99
-    batch_episodes: int = 16
-    episodes_per_update: int = 16
-    quiet: bool = False
-    exhaustive: bool = False
 
 
 @dataclass
@@ -65,7 +52,8 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
     agent = make_agent("reinforce", env, {"lr": cfg.lr, "gamma": cfg.gamma,
                                            "batch_episodes": cfg.batch_episodes,
                                            "episodes_per_update": cfg.episodes_per_update})
-    run = RunDir(run_dir_for(out), asdict(cfg))
+    run = StageRun(out, asdict(cfg), quiet=cfg.quiet)
+    run.open()
     chunks: dict[str, list[np.ndarray]] = {k: [] for k in
                                            ("obs", "act", "rew", "nxt", "term", "trunc", "ep", "ret", "t")}
     returns: list[float] = []
@@ -87,11 +75,11 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
         returns.extend(batch.returns.tolist())
         recent = float(np.mean(returns[-100:]))
         run.metric({"episodes": done, "mean_return": float(batch.returns.mean()),
-                    "return_last100": recent, "steps": int(lengths.sum()), **stats})
+                    "return_last100": recent, "steps": int(lengths.sum()), **stats}, step="episodes")
         bar.advance(batch.n, f"return(last 100) {recent:8.1f}")
 
     t0 = time.time()
-    with progress(f"collect {cfg.env}", cfg.episodes, cfg.quiet) as bar:
+    with run.progress(f"collect {cfg.env}", cfg.episodes) as bar:
         TrainLoop(env, agent, cfg.episodes, cfg.seed).run(record)
     elapsed = time.time() - t0
     env.close()
@@ -106,7 +94,7 @@ def run_collect(cfg: CollectConfig) -> CollectResult:
     save_dataset(data, out)
     res = CollectResult(out, len(data), cfg.episodes, float(np.mean(returns[:100])),
                         float(np.mean(returns[-100:])), len(data) / max(elapsed, 1e-9))
-    run.finish({k: str(v) if isinstance(v, Path) else v for k, v in asdict(res).items()})
+    run.finish(res)
     return res
 
 

@@ -12,19 +12,9 @@ from mood_cli.agents.policy import GaussianPolicy, UniformPolicy
 from mood_cli.core.artifacts import atomic_write, load_checkpoint
 from mood_cli.core.errors import MoodError
 from mood_cli.envs.real import RealEnv, env_facts
+from mood_cli.stages.configs import EvaluateConfig
 
 __all__ = ["EvaluateConfig", "EvaluateResult", "run_evaluate"]
-
-
-@dataclass
-class EvaluateConfig:
-    policy: str | None = None
-    env: str | None = None
-    episodes: int = 20
-    seed: int = 0
-    random: bool = False
-    stochastic: bool = False
-    json: str | None = None
 
 
 @dataclass

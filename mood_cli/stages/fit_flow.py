@@ -17,38 +17,16 @@ import torch
 from mood_cli.core.artifacts import check_output_path, provenance, save_checkpoint
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import batched, fit, resolve_device
-from mood_cli.core.resume import clear_resume, load_resume, save_resume
-from mood_cli.core.runs import RunDir, progress, run_dir_for
-from mood_cli.data.datasets import load_dataset
-from mood_cli.graphs.format import load_graph
+from mood_cli.core.stage import StageRun
+from mood_cli.data.datasets import TransitionData, load_dataset
+from mood_cli.graphs.format import CausalGraph, load_graph
 from mood_cli.models.flows import TupleFlow
-from mood_cli.models.layers import standardization
+from mood_cli.models.layers import ACTIVATIONS, standardization
+from mood_cli.stages.configs import FitFlowConfig
 
 __all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES"]
 
 QUANTILES = (0.001, 0.01, 0.05, 0.1)
-
-
-@dataclass
-class FitFlowConfig:
-    data: str
-    output: str
-    graph: str | None = None
-    epochs: int = 2000
-    transforms: int = 5
-    hidden: tuple[int, ...] = (64, 64, 64)
-    activation: str = "elu"
-    lr: float = 1e-4
-    weight_decay: float = 1e-5
-    batch_size: int = 1024
-    noise: float = 0.05
-    holdout: float = 0.1
-    seed: int = 0
-    device: str = "cpu"
-    quiet: bool = False
-    eval_rows: int = 4096
-    checkpoint_every: int = 50
-    resume: bool = False
 
 
 @dataclass
@@ -60,13 +38,19 @@ class FitFlowResult:
     logp_quantiles: dict[str, float]
 
 
-def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
+def _check(cfg: FitFlowConfig) -> None:
     if cfg.epochs < 1 or cfg.batch_size < 1:
         raise MoodError("--epochs and --batch-size must be at least 1")
     if not 0 <= cfg.holdout < 1:
         raise MoodError(f"--holdout must be in [0, 1), got {cfg.holdout}")
-    out = check_output_path(cfg.output, [cfg.data])
-    device = resolve_device(cfg.device)
+    if cfg.graph is not None and cfg.no_graph:
+        raise MoodError("give --graph GRAPH.yaml (MOOD-CRL) or --no-graph (MOOD-RL), not both or neither")
+    if cfg.activation not in ACTIVATIONS:
+        raise MoodError(f"unknown --activation '{cfg.activation}': choose one of {', '.join(ACTIVATIONS)}")
+
+
+def _load(cfg: FitFlowConfig) -> tuple[TransitionData, CausalGraph | None]:
+    """The data set and the graph, checked against each other."""
     data = load_dataset(cfg.data)
     graph = load_graph(cfg.graph) if cfg.graph else None
     if graph is not None:
@@ -74,49 +58,33 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
         if graph.env and data.env_id and graph.env != data.env_id:
             raise MoodError(f"graph {cfg.graph} is for {graph.env} but {cfg.data} was collected on "
                             f"{data.env_id}: pass the graph of that env")
-    torch.manual_seed(cfg.seed)
-    x = torch.as_tensor(data.tuples(), device=device)
+    return data, graph
+
+
+def _holdout_split(cfg: FitFlowConfig, x: torch.Tensor, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """(held-out, train) tuples: a seeded random ``holdout`` fraction is held out."""
     gen = torch.Generator().manual_seed(cfg.seed)
     perm = torch.randperm(len(x), generator=gen).to(device)
     n_hold = int(len(x) * cfg.holdout)
     hold, train = x[perm[:n_hold]], x[perm[n_hold:]]
     if len(train) < 2:
         raise MoodError(f"{cfg.data} has too few transitions ({len(x)}) to fit a flow")
+    return hold, train
+
+
+def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
+    _check(cfg)
+    out = check_output_path(cfg.output, [cfg.data])
+    device = resolve_device(cfg.device)
+    data, graph = _load(cfg)
+    torch.manual_seed(cfg.seed)
+    x = torch.as_tensor(data.tuples(), device=device)
+    hold, train = _holdout_split(cfg, x, device)
     mean, std = standardization(train)
     adjacency = graph.adjacency() if graph is not None else None
     flow = TupleFlow(x.shape[1], adjacency, cfg.transforms, cfg.hidden, cfg.activation, mean, std).to(device)
-    z_train = flow.standardize(train)
-    ev_train, ev_hold = train[:cfg.eval_rows], hold[:cfg.eval_rows]
-    state = load_resume(run_dir_for(out), asdict(cfg)) if cfg.resume else None
-    last: dict[str, float] = {}
-    if state is not None:
-        flow.load_state_dict(state["model"])
-        last.update(state["last"])
-    run = RunDir(run_dir_for(out), asdict(cfg), resume_rows=state["rows"] if state else None)
-    run.log(f"resumed after epoch {state['fit']['epoch']}" if state else "started")
-    run.log(f"{len(train)} train / {len(hold)} held-out tuples of dimension {x.shape[1]}; "
-            f"inverse passes per layer: {flow.passes}")
-
-    def loss_fn(rows: torch.Tensor) -> torch.Tensor:
-        z = z_train[rows]
-        return -flow.log_prob_standardized(z + cfg.noise * torch.randn_like(z)).mean()
-
-    def checkpoint(epoch: int, fit_state: dict) -> None:
-        save_resume(run.path, asdict(cfg), {"fit": fit_state, "model": flow.state_dict(), "rows": run.rows,
-                                            "last": dict(last)})
-
-    def on_epoch(epoch: int, loss: float) -> None:
-        with torch.no_grad():
-            ll_tr = flow.log_prob(ev_train).mean().item()
-            ll_ho = flow.log_prob(ev_hold).mean().item() if len(ev_hold) else float("nan")
-        last.update(epoch=epoch, loss=loss, train_loglik=ll_tr, holdout_loglik=ll_ho)
-        run.metric(dict(last))
-        bar.advance(1, f"loglik train {ll_tr:8.3f} held-out {ll_ho:8.3f}")
-
-    done = state["fit"]["epoch"] if state else 0
-    with progress("fit-flow", cfg.epochs, cfg.quiet, done) as bar:
-        fit(loss_fn, flow.parameters(), len(train), cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
-            cfg.seed, on_epoch, device, checkpoint, cfg.checkpoint_every, state["fit"] if state else None)
+    run = StageRun(out, asdict(cfg), cfg.resume, cfg.quiet)
+    last = _train(cfg, run, flow, train, hold, device)
     flow.eval()
     ll_all = batched(flow.log_prob, train)
     if not torch.isfinite(ll_all).all():
@@ -135,7 +103,38 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
         "provenance": prov,
     }
     save_checkpoint(out, "flow", blob)
-    clear_resume(run.path)
     res = FitFlowResult(out, last["train_loglik"], last["holdout_loglik"], flow.passes, qs)
-    run.finish({**asdict(res), "output": str(out)})
+    run.finish(res)
     return res
+
+
+def _train(cfg: FitFlowConfig, run: StageRun, flow: TupleFlow, train: torch.Tensor, hold: torch.Tensor,
+           device: torch.device) -> dict[str, float]:
+    """Maximum likelihood on noisy standardised tuples; one metrics row per epoch. Returns the last row."""
+    z_train = flow.standardize(train)
+    ev_train, ev_hold = train[:cfg.eval_rows], hold[:cfg.eval_rows]
+    last: dict[str, float] = {}
+    if run.state is not None:
+        flow.load_state_dict(run.state["model"])
+        last.update(run.state["last"])
+    run.open()
+    run.log(f"{len(train)} train / {len(hold)} held-out tuples of dimension {train.shape[1]}; "
+            f"inverse passes per layer: {flow.passes}")
+
+    def loss_fn(rows: torch.Tensor) -> torch.Tensor:
+        z = z_train[rows]
+        return -flow.log_prob_standardized(z + cfg.noise * torch.randn_like(z)).mean()
+
+    def on_epoch(epoch: int, loss: float) -> None:
+        with torch.no_grad():
+            ll_tr = flow.log_prob(ev_train).mean().item()
+            ll_ho = flow.log_prob(ev_hold).mean().item() if len(ev_hold) else float("nan")
+        last.update(epoch=epoch, loss=loss, train_loglik=ll_tr, holdout_loglik=ll_ho)
+        run.metric(dict(last))
+        bar.advance(1, f"loglik train {ll_tr:8.3f} held-out {ll_ho:8.3f}")
+
+    checkpoint = run.fit_checkpoint(lambda: {"model": flow.state_dict(), "last": dict(last)})
+    with run.progress("fit-flow", cfg.epochs) as bar:
+        fit(loss_fn, flow.parameters(), len(train), cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
+            cfg.seed, on_epoch, device, checkpoint, cfg.checkpoint_every, run.fit_state)
+    return last

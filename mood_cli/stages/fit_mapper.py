@@ -20,43 +20,21 @@ from typing import Any
 import torch
 
 from mood_cli.core.artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint, sha256_file
+from mood_cli.core.config import check_applicable
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import batched, fit, resolve_device
-from mood_cli.core.resume import clear_resume, load_resume, save_resume
-from mood_cli.core.runs import RunDir, progress, run_dir_for
+from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.real import env_facts
 from mood_cli.models.flows import TupleFlow
+from mood_cli.models.layers import ACTIVATIONS
 from mood_cli.models.worlds.base import WorldModel, usable
 from mood_cli.models.worlds.flow import FlowWorld, Mapper, perturbed
 from mood_cli.models.worlds.mlp import MLPWorld, mlp_targets
 from mood_cli.models.worlds.mopo import ARCHITECTURES, MopoWorld, fit_ensemble
+from mood_cli.stages.configs import FitMapperConfig
 
 __all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors"]
-
-
-@dataclass
-class FitMapperConfig:
-    data: str
-    output: str
-    flow: str | None = None
-    kind: str = "flow"
-    test: str | None = None
-    epochs: int = 1000
-    hidden: tuple[int, ...] = (512, 512, 512, 512)
-    activation: str = "leaky_relu"
-    lr: float = 1e-4
-    weight_decay: float = 1e-5
-    batch_size: int = 1024
-    logp_quantile: float = 0.01
-    mopo_arch: str = "published"
-    mopo_penalty: float = 1.0
-    error_rows: int = 20_000
-    checkpoint_every: int = 50
-    resume: bool = False
-    seed: int = 0
-    device: str = "cpu"
-    quiet: bool = False
 
 
 @dataclass
@@ -116,13 +94,20 @@ def world_facts(data: TransitionData, env_id: str | None) -> dict[str, Any]:
     return facts
 
 
-def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
+def _check(cfg: FitMapperConfig) -> None:
     if cfg.kind not in BUILDERS:
         raise MoodError(f"unknown --kind '{cfg.kind}': choose one of {', '.join(BUILDERS)}")
     if cfg.epochs < 1 or cfg.batch_size < 1:
         raise MoodError("--epochs and --batch-size must be at least 1")
     if (cfg.kind == "flow") != (cfg.flow is not None):
         raise MoodError("--kind flow needs --flow FLOW.pt from `mood fit-flow`; --kind mlp and mopo take none")
+    check_applicable(cfg)
+    if cfg.activation not in ACTIVATIONS:
+        raise MoodError(f"unknown --activation '{cfg.activation}': choose one of {', '.join(ACTIVATIONS)}")
+
+
+def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
+    _check(cfg)
     out = check_output_path(cfg.output, [p for p in (cfg.data, cfg.flow) if p])
     device = resolve_device(cfg.device)
     data = load_dataset(cfg.data)
@@ -131,18 +116,8 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
         raise MoodError(f"--test {cfg.test} has {test.obs_dim}/{test.act_dim} state/action dimensions but "
                         f"{cfg.data} has {data.obs_dim}/{data.act_dim}: use a split of the same env")
     torch.manual_seed(cfg.seed)
-    run: RunDir | None = None
-    state = load_resume(run_dir_for(out), asdict(cfg)) if cfg.resume else None
-
-    def open_run(message: str) -> tuple[RunDir, dict | None]:
-        nonlocal run
-        run = RunDir(run_dir_for(out), asdict(cfg), resume_rows=state["rows"] if state else None)
-        run.log(f"resumed after epoch {state['fit']['epoch']}" if state else "started")
-        run.log(message)
-        return run, state
-
-    world, extra = BUILDERS[cfg.kind](cfg, data, device, open_run)
-    assert run is not None
+    run = StageRun(out, asdict(cfg), cfg.resume, cfg.quiet)
+    world, extra = BUILDERS[cfg.kind](cfg, data, device, run)
     world.eval()
     errors = {"train": one_step_errors(world, data, cfg.error_rows, device)}
     if test is not None:
@@ -159,11 +134,10 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
         "provenance": prov,
     }
     save_checkpoint(out, "world", ckpt)
-    clear_resume(run.path)
     for line in format_errors(errors):
         run.log(line)
     res = FitMapperResult(out, errors, ckpt["logp_threshold"], cfg.kind, extra.get("fit_summary", {}))
-    run.finish({**asdict(res), "output": str(out)})
+    run.finish(res)
     return res
 
 
@@ -173,7 +147,7 @@ def _tensors(data: TransitionData, device: torch.device) -> tuple[torch.Tensor, 
 
 
 def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
-                     open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
+                     run: StageRun) -> tuple[WorldModel, dict[str, Any]]:
     """MOOD-CRL / MOOD-RL: train G between F(x~) and F(x) (the flow stays fixed)."""
     blob = load_checkpoint(cfg.flow, "flow")
     if blob["data_sha256"] != sha256_file(cfg.data):
@@ -190,13 +164,14 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
     U = batched(flow.encode, x)
     U_tilde = batched(flow.encode, perturbed(x[:, :n], x[:, n:n + m]))
     mapper = Mapper(D, outputs, cfg.hidden, cfg.activation).to(device)
-    run, state = open_run(f"{len(x)} tuples; mapper predicts {len(outputs)} of {D} base coordinates")
+    run.open()
+    run.log(f"{len(x)} tuples; mapper predicts {len(outputs)} of {D} base coordinates")
     out_idx = torch.as_tensor(outputs, device=device)
 
     def loss_fn(rows: torch.Tensor) -> torch.Tensor:
         return (mapper.net(U_tilde[rows]) - U[rows][:, out_idx]).abs().sum(1).mean()
 
-    _fit_with_progress(cfg, run, "L1 in base space", loss_fn, mapper, len(x), device, state)
+    _fit_with_progress(cfg, run, "L1 in base space", loss_fn, mapper, len(x), device)
     quantiles = blob["logp_quantiles"]
     key = str(cfg.logp_quantile)
     if key in quantiles:
@@ -209,68 +184,63 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
 
 
 def build_mlp_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
-                    open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
+                    run: StageRun) -> tuple[WorldModel, dict[str, Any]]:
     """The MLP baseline: L1 on standardised (s' - s, r)."""
     facts = world_facts(data, None)
     s, a, s2, r = _tensors(data, device)
     inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r)
     world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.io_statistics(inputs, targets)).to(device)
     y = (targets - world.out_mean) / world.out_std
-    run, state = open_run(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
+    run.open()
+    run.log(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
 
     def loss_fn(rows: torch.Tensor) -> torch.Tensor:
         return (world.standardized_output(s[rows], a[rows]) - y[rows]).abs().sum(1).mean()
 
-    _fit_with_progress(cfg, run, "L1 standardised", loss_fn, world.net, len(s), device, state)
+    _fit_with_progress(cfg, run, "L1 standardised", loss_fn, world.net, len(s), device)
     return world, {}
 
 
 def build_mopo_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
-                     open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
+                     run: StageRun) -> tuple[WorldModel, dict[str, Any]]:
     """MOPO: Gaussian ensemble with holdout early stopping; ``--epochs`` is the maximum."""
     if cfg.mopo_arch not in ARCHITECTURES:
         raise MoodError(f"unknown --mopo-arch '{cfg.mopo_arch}': choose one of {', '.join(ARCHITECTURES)}")
     facts = world_facts(data, None)
     s, a, s2, r = _tensors(data, device)
     world = MopoWorld(facts, cfg.mopo_arch, cfg.mopo_penalty).to(device)
-    run, state = open_run(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty}")
+    run.open()
+    run.log(f"{len(s)} transitions; MOPO ensemble '{cfg.mopo_arch}', penalty {cfg.mopo_penalty}")
 
     def on_epoch(epoch: int, loss: float, mse: list[float]) -> None:
         run.metric({"epoch": epoch, "nll": loss, "holdout_mse_mean": sum(mse) / len(mse),
                     "holdout_mse_min": min(mse)})
         bar.advance(1, f"NLL {loss:8.4f} holdout MSE {sum(mse) / len(mse):8.5f}")
 
-    def checkpoint(fit_state: dict) -> None:
-        save_resume(run.path, asdict(cfg), {"fit": fit_state, "rows": run.rows})
-
-    done = state["fit"]["epoch"] if state else 0
-    with progress("fit-mapper mopo", cfg.epochs, cfg.quiet, done) as bar:
+    with run.progress("fit-mapper mopo", cfg.epochs) as bar:
         summary = fit_ensemble(world, s, a, s2, r, cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay,
-                               cfg.seed, on_epoch, checkpoint=checkpoint, every=cfg.checkpoint_every,
-                               restore=state["fit"] if state else None)
+                               cfg.seed, on_epoch, checkpoint=run.fit_checkpoint(), every=cfg.checkpoint_every,
+                               restore=run.fit_state)
     run.log(f"ensemble stopped after {summary['epochs']} epochs; holdout MSE {summary['holdout_mse']}; "
             f"elites {summary['elites']}")
     return world, {"fit_summary": summary}
 
 
-def _fit_with_progress(cfg: FitMapperConfig, run: RunDir, label: str,
+def _fit_with_progress(cfg: FitMapperConfig, run: StageRun, label: str,
                        loss_fn: Callable[[torch.Tensor], torch.Tensor], module: torch.nn.Module, n_rows: int,
-                       device: torch.device, state: dict | None) -> None:
+                       device: torch.device) -> None:
     """The shared fit loop of G and the MLP, with metrics, progress and resume checkpoints."""
-    if state is not None:
-        module.load_state_dict(state["model"])
+    if run.state is not None:
+        module.load_state_dict(run.state["model"])
 
     def on_epoch(epoch: int, loss: float) -> None:
         run.metric({"epoch": epoch, "loss": loss})
         bar.advance(1, f"{label} {loss:9.4f}")
 
-    def checkpoint(epoch: int, fit_state: dict) -> None:
-        save_resume(run.path, asdict(cfg), {"fit": fit_state, "model": module.state_dict(), "rows": run.rows})
-
-    done = state["fit"]["epoch"] if state else 0
-    with progress(f"fit-mapper {cfg.kind}", cfg.epochs, cfg.quiet, done) as bar:
+    checkpoint = run.fit_checkpoint(lambda: {"model": module.state_dict()})
+    with run.progress(f"fit-mapper {cfg.kind}", cfg.epochs) as bar:
         fit(loss_fn, module.parameters(), n_rows, cfg.epochs, cfg.batch_size, cfg.lr, cfg.weight_decay, cfg.seed,
-            on_epoch, device, checkpoint, cfg.checkpoint_every, state["fit"] if state else None)
+            on_epoch, device, checkpoint, cfg.checkpoint_every, run.fit_state)
 
 
 BUILDERS: dict[str, Callable[..., tuple[WorldModel, dict[str, Any]]]] = {

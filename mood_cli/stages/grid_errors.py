@@ -39,6 +39,7 @@ from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.grid import GRID_ID, MOVES, OBSTACLES, SIZE, free_cells, move_of, state_index
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.base import WorldModel
+from mood_cli.stages.configs import GridErrorsConfig, parse_world_spec
 
 __all__ = [
     "UNSEEN_BELOW", "GridErrorsConfig", "GridErrorsResult", "ModelErrors", "parse_world_spec",
@@ -46,16 +47,6 @@ __all__ = [
 ]
 
 UNSEEN_BELOW = 45  # the paper's test states: s < 45 (rows 0-2); the training states are s >= 45
-
-
-@dataclass
-class GridErrorsConfig:
-    """``worlds``: (label, world checkpoint) pairs; the ratio column divides by ``baseline``'s errors."""
-
-    worlds: list[tuple[str, str]]
-    data: str
-    output: str
-    baseline: str | None = None  # a label of ``worlds``; default: the last one
 
 
 @dataclass
@@ -81,16 +72,6 @@ class GridErrorsResult:
     pairs_csv_path: Path
     plot_path: Path
     rows: list[dict] = field(default_factory=list)
-
-
-def parse_world_spec(spec: str) -> tuple[str, str]:
-    """``LABEL=PATH`` -> (label, path); a bare ``PATH`` is labelled with its file stem."""
-    label, sep, path = spec.partition("=")
-    if not sep:
-        return Path(spec).stem, spec
-    if not label or not path:
-        raise MoodError(f"--world '{spec}' must be LABEL=PATH (e.g. CNF=runs/grid/world.pt) or a bare PATH")
-    return label, path
 
 
 def next_cell_error(predicted: np.ndarray, true: np.ndarray) -> np.ndarray:

@@ -21,18 +21,12 @@ from mood_cli.core.artifacts import atomic_write, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.core.stats import mean_se
 from mood_cli.paper import COLORS, METHODS, PAPER, PAPER_ENVS, SETTINGS
+from mood_cli.stages.configs import ReportConfig
 
 __all__ = [
     "ReportConfig", "ReportResult", "finished", "read_run", "run_report", "run_grid_report", "read_json_object",
+    "run_any_report",
 ]
-
-@dataclass
-class ReportConfig:
-    runs: list[str]
-    output: str
-    data: str | None = None
-    random_episodes: int = 20
-
 
 @dataclass
 class ReportResult:
@@ -64,6 +58,16 @@ def read_run(folder: str | Path) -> dict:
     curve = [(int(r["episodes"]), float(r["real_return"])) for r in rows]
     return {"folder": str(folder), "method": cfg.get("method", "?"), "algo": cfg.get("algo", "?"),
             "env": cfg.get("env_id", "?"), "seed": cfg.get("seed"), "curve": curve}
+
+
+def run_any_report(cfg: ReportConfig) -> ReportResult:
+    """``mood report``: :func:`run_grid_report` of ``cfg.grid``, or :func:`run_report` of ``cfg.runs``."""
+    if cfg.grid is None:
+        return run_report(cfg)
+    if cfg.runs or cfg.data is not None or cfg.random_episodes != ReportConfig.random_episodes:
+        raise MoodError("--grid reads an experiment folder's runs, data and splits itself: drop RUNS, --data and "
+                        "--random-episodes, or drop --grid")
+    return run_grid_report(cfg.grid, cfg.output)
 
 
 def run_report(cfg: ReportConfig) -> ReportResult:

@@ -20,6 +20,7 @@ from mood_cli.core.artifacts import check_output_path, provenance
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import TransitionData, load_dataset, save_dataset
 from mood_cli.envs.grid import GRID_ID, state_index
+from mood_cli.stages.configs import SplitConfig
 
 __all__ = ["SplitConfig", "SplitResult", "run_split", "parse_range", "state_rows", "QUALITIES"]
 
@@ -36,17 +37,6 @@ def parse_range(text: str) -> tuple[int, int]:
     if start < 0 or stop <= start:
         raise MoodError(f"range '{text}' is empty or negative: need 0 <= START < STOP")
     return start, stop
-
-
-@dataclass
-class SplitConfig:
-    data: str
-    output: str
-    quality: str | None = None
-    episodes: str | None = None
-    max_rows: int | None = None
-    seed: int = 0
-    states: str | None = None
 
 
 @dataclass

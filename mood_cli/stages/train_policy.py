@@ -6,7 +6,10 @@ and a row goes to ``metrics.csv``: episodes, real return and its standard error,
 for the rollout algorithms, the mean model return, episode length, OOD-truncation rate and
 termination rate over the training episodes since the last row. For OptiDICE one
 "episode" is ``steps_per_episode`` gradient steps (default 10), so its curve shares the
-x-axis. The policy checkpoint holds everything the policy needs to act.
+x-axis. Each row also holds the agent's statistics (``agent.stat_keys``: PPO's losses, entropy,
+approximate KL, clip fraction and explained variance; REINFORCE's loss and baseline; OptiDICE's
+losses and weights), averaged over the updates since the last row. The policy checkpoint holds
+everything the policy needs to act.
 """
 
 from __future__ import annotations
@@ -17,47 +20,27 @@ from typing import Any
 
 import torch
 
-from mood_cli.agents import ALGOS, TrainLoop, make_agent
+from mood_cli.agents.base import Agent, OfflineAgent
 from mood_cli.agents.evaluation import evaluate_policy
 from mood_cli.agents.optidice import OptiDICE, OptiDICEConfig
 from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.agents.training import ALGOS, TrainLoop, make_agent
 from mood_cli.core.artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint
+from mood_cli.core.config import check_applicable, overrides
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
-from mood_cli.core.resume import clear_resume, load_resume, save_resume
-from mood_cli.core.runs import RunDir, progress, run_dir_for
+from mood_cli.core.stage import StageRun
+from mood_cli.core.stats import WindowMeans
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts
 from mood_cli.envs.rollouts import EpisodeBatch
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.model_env import ModelEnv
+from mood_cli.stages.configs import TrainPolicyConfig
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS"]
 
 ALL_ALGOS = (*ALGOS, "optidice")
-
-
-@dataclass
-class TrainPolicyConfig:
-    output: str
-    world: str | None = None
-    env: str | None = None
-    data: str | None = None
-    algo: str = "reinforce"
-    episodes: int = 5000
-    seed: int = 0
-    lr: float | None = None
-    batch_episodes: int | None = None
-    eval_every: int = 100
-    eval_episodes: int = 10
-    logp_threshold: float | None = None
-    max_steps: int | None = None
-    alpha: float | None = None
-    device: str = "cpu"
-    quiet: bool = False
-    resume: bool = False
-    setting: str | None = None
-    ood_bootstrap: bool | None = None  # PPO: bootstrap at an OOD truncation (None: PPO's default, True)
 
 
 @dataclass
@@ -89,47 +72,77 @@ def _check(cfg: TrainPolicyConfig) -> None:
     elif (cfg.world is None) == (cfg.env is None) or cfg.data:
         raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
                         "--data is for --algo optidice")
-    if cfg.ood_bootstrap is not None and cfg.algo != "ppo":
-        raise MoodError("--ood-bootstrap/--ood-terminal are PPO's: REINFORCE's Monte-Carlo return never bootstraps "
-                        "and OptiDICE has no model; drop the flag or use --algo ppo")
+    check_applicable(cfg)
+    if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None):
+        raise MoodError("--logp-threshold and --max-steps apply to training in a --world model: drop them")
     if cfg.episodes < 1 or cfg.eval_every < 1 or cfg.eval_episodes < 1 or (cfg.batch_episodes or 1) < 1:
         raise MoodError("--episodes, --eval-every, --eval-episodes and --batch-episodes must be at least 1")
 
 
 class Evaluator:
-    """Real-env evaluation every ``eval_every`` episodes, written as one metrics row each."""
+    """Real-env evaluation every ``eval_every`` episodes, written as one metrics row each.
 
-    def __init__(self, cfg: TrainPolicyConfig, env_id: str, run: RunDir, policy: GaussianPolicy,
+    The row holds the real return, the model episodes' means since the last row (``window``) and the
+    agent's statistics averaged over the updates since the last row (``stats``).
+    """
+
+    def __init__(self, cfg: TrainPolicyConfig, env_id: str, run: StageRun, agent: Agent,
                  device: torch.device) -> None:
-        self.cfg, self.run, self.policy, self.device = cfg, run, policy, device
+        self.cfg, self.run, self.policy, self.device = cfg, run, agent.policy, device
         self.env = RealEnv(env_id, cfg.eval_episodes)
         self.window: list[EpisodeBatch] = []
+        self.stats = WindowMeans(agent.stat_keys)
         self.history: list[tuple[int, float, float]] = []
         self.next_eval = cfg.eval_every
 
     def due(self, done: int) -> bool:
         return done >= self.next_eval or done == self.cfg.episodes
 
-    def __call__(self, done: int, extra: dict[str, float] | None = None) -> str:
+    def __call__(self, done: int) -> str:
         ev = evaluate_policy(self.env, self.policy.to("cpu"), self.cfg.eval_episodes, seed=self.cfg.seed)
         self.policy.to(self.device)
         row: dict[str, Any] = {"episodes": done, "real_return": ev.mean, "real_return_se": ev.se}
-        w, n_ep = self.window, sum(b.n for b in self.window)
         if self.cfg.algo != "optidice":
-            nan = float("nan")
-            row.update({
-                "model_return": sum(float(b.returns.sum()) for b in w) / n_ep if n_ep else nan,
-                "model_length": sum(float(b.lengths.sum()) for b in w) / n_ep if n_ep else nan,
-                "truncation_rate": sum(float(b.ood.any(0).sum()) for b in w) / n_ep if n_ep else nan,
-                "termination_rate": sum(float(b.terminated.any(0).sum()) for b in w) / n_ep if n_ep else nan,
-            })
-        row.update(extra or {})
-        self.run.metric(row)
+            row.update(self._model_means())
+        row.update(self.stats.pop())
+        self.run.metric(row, step="episodes")
         self.history.append((done, ev.mean, ev.se))
         self.window.clear()
         while self.next_eval <= done:
             self.next_eval += self.cfg.eval_every
         return f"real {ev.mean:7.1f}" + (f" model {row['model_return']:7.1f}" if "model_return" in row else "")
+
+    def _model_means(self) -> dict[str, float]:
+        """Mean return, length, OOD-truncation and termination rate of the training episodes in ``window``."""
+        w, n_ep = self.window, sum(b.n for b in self.window)
+        nan = float("nan")
+        return {
+            "model_return": sum(float(b.returns.sum()) for b in w) / n_ep if n_ep else nan,
+            "model_length": sum(float(b.lengths.sum()) for b in w) / n_ep if n_ep else nan,
+            "truncation_rate": sum(float(b.ood.any(0).sum()) for b in w) / n_ep if n_ep else nan,
+            "termination_rate": sum(float(b.terminated.any(0).sum()) for b in w) / n_ep if n_ep else nan,
+        }
+
+
+def _optidice(cfg: TrainPolicyConfig, device: torch.device) -> tuple[OptiDICE, str]:
+    """OptiDICE on the data set, with a fresh policy for the data's env."""
+    data = load_dataset(cfg.data)
+    if not data.env_id:
+        raise MoodError(f"{cfg.data} names no env id, so the policy cannot be evaluated: re-collect it")
+    facts = env_facts(data.env_id)
+    policy = GaussianPolicy(facts["obs_dim"], facts["act_dim"], facts["action_low"], facts["action_high"])
+    return OptiDICE(policy.to(device), data, OptiDICEConfig(**overrides(cfg)), device), data.env_id
+
+
+def _train_env(cfg: TrainPolicyConfig, blob: dict | None, device: torch.device) -> tuple[Any, str, float | None]:
+    """The env a rollout algorithm trains in (a world model as a ModelEnv, or the real env), its env id and
+    the log-likelihood threshold c used."""
+    if blob is None:
+        return RealEnv(cfg.env, 1), cfg.env, None
+    threshold = cfg.logp_threshold if cfg.logp_threshold is not None else blob.get("logp_threshold")
+    c = float("-inf") if threshold is None else threshold
+    world = world_from_checkpoint(blob)
+    return ModelEnv(world, blob["start_states"], c, cfg.max_steps, device), blob["facts"]["env_id"], threshold
 
 
 def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
@@ -138,81 +151,70 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     blob = load_checkpoint(cfg.world, "world") if cfg.world else None
-    overrides = {"lr": cfg.lr, "batch_episodes": cfg.batch_episodes, "alpha": cfg.alpha,
-                 "ood_bootstrap": cfg.ood_bootstrap}
-    threshold = None
+    train_env, threshold = None, None
     if cfg.algo == "optidice":
-        data = load_dataset(cfg.data)
-        if not data.env_id:
-            raise MoodError(f"{cfg.data} names no env id, so the policy cannot be evaluated: re-collect it")
-        env_id = data.env_id
-        facts = env_facts(env_id)
-        policy = GaussianPolicy(facts["obs_dim"], facts["act_dim"], facts["action_low"], facts["action_high"])
-        ocfg = OptiDICEConfig(**{k: v for k, v in overrides.items() if v is not None})
-        agent: Any = OptiDICE(policy.to(device), data, ocfg, device)
-        train_env = None
+        agent, env_id = _optidice(cfg, device)
     else:
-        if blob is not None:
-            world = world_from_checkpoint(blob)
-            env_id = blob["facts"]["env_id"]
-            threshold = cfg.logp_threshold if cfg.logp_threshold is not None else blob.get("logp_threshold")
-            c = float("-inf") if threshold is None else threshold
-            train_env: Any = ModelEnv(world, blob["start_states"], c, cfg.max_steps, device)
-        else:
-            env_id = cfg.env
-            train_env = RealEnv(env_id, 1)
-        agent = make_agent(cfg.algo, train_env, overrides)
+        train_env, env_id, threshold = _train_env(cfg, blob, device)
+        agent = make_agent(cfg.algo, train_env, overrides(cfg))
         agent.policy.to(device)
     method = method_label(blob, cfg.algo)
-    run_path = run_dir_for(out)
-    state = load_resume(run_path, asdict(cfg)) if cfg.resume else None
-    run = RunDir(run_path, {**asdict(cfg), "method": method, "env_id": env_id, "logp_threshold_used": threshold,
-                            "algo_config": asdict(agent.config)}, resume_rows=state["rows"] if state else None)
-    evaluate = Evaluator(cfg, env_id, run, agent.policy, device)
+    run = StageRun(out, asdict(cfg), cfg.resume, cfg.quiet)
+    history = _train(cfg, run, agent, train_env, device, {
+        "method": method, "env_id": env_id, "logp_threshold_used": threshold, "algo_config": asdict(agent.config)})
+    policy = agent.policy.to("cpu")
+    final = history[-1]
+    ckpt = {**policy.to_checkpoint(), "env_id": env_id, "algo": cfg.algo, "method": method,
+            "final_eval": {"episodes": final[0], "mean": final[1], "se": final[2]},
+            "provenance": provenance("train-policy", asdict(cfg),
+                                     {k: v for k, v in (("world", cfg.world), ("data", cfg.data)) if v})}
+    save_checkpoint(out, "policy", ckpt)
+    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in history), method)
+    run.finish(res)
+    return res
+
+
+def _train(cfg: TrainPolicyConfig, run: StageRun, agent: Agent, train_env: Any, device: torch.device,
+           record: dict[str, Any]) -> list[tuple[int, float, float]]:
+    """Train ``agent`` for ``cfg.episodes`` episodes with an evaluation row (and a resume checkpoint) every
+    ``eval_every``; returns the evaluations (episodes, mean, standard error)."""
+    state = run.state
+    start = int(state["done"]) if state is not None else 0
+    run.open(record, resumed=f"resumed after {start} episodes", tensorboard=cfg.tensorboard)
+    evaluate = Evaluator(cfg, record["env_id"], run, agent, device)
     gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler
-    start = 0
     if state is not None:
         agent.load_state_dict(state["agent"])
         evaluate.history = [tuple(h) for h in state["history"]]
         evaluate.next_eval = int(state["next_eval"])
         gen.set_state(state["gen"])
         torch.set_rng_state(state["rng"])
-        start = int(state["done"])
-        run.log(f"resumed after {start} episodes")
 
     def checkpoint(done: int, info: str) -> str:
         """After every evaluation: everything needed to continue exactly from here."""
         if done < cfg.episodes:
-            save_resume(run.path, asdict(cfg), {
-                "agent": agent.state_dict(), "rng": torch.get_rng_state(), "gen": gen.get_state(), "done": done,
-                "history": [list(h) for h in evaluate.history], "next_eval": evaluate.next_eval, "rows": run.rows})
+            run.save({"agent": agent.state_dict(), "rng": torch.get_rng_state(), "gen": gen.get_state(),
+                      "done": done, "history": [list(h) for h in evaluate.history], "next_eval": evaluate.next_eval})
         return info
 
-    with progress(f"train-policy {method} {cfg.algo}", cfg.episodes, cfg.quiet, start) as bar:
+    def after_update(done: int, n: int, stats: dict[str, float], batch: EpisodeBatch | None = None) -> None:
+        evaluate.stats.add(stats)
+        if batch is not None:
+            evaluate.window.append(batch)
+        bar.advance(n, checkpoint(done, evaluate(done)) if evaluate.due(done) else None)
+
+    with run.progress(f"train-policy {record['method']} {cfg.algo}", cfg.episodes, start) as bar:
         if state is None:
-            bar.advance(0, evaluate(0, dict.fromkeys(getattr(agent, "stat_keys", ()), float("nan"))))
-        if train_env is None:
+            bar.advance(0, evaluate(0))
+        if isinstance(agent, OfflineAgent):
             done = start
             while done < cfg.episodes:
                 n = min(agent.config.batch_episodes, cfg.episodes - done)
                 stats = agent.train(n * agent.config.steps_per_episode, gen)
                 done += n
-                bar.advance(n, checkpoint(done, evaluate(done, stats)) if evaluate.due(done) else None)
+                after_update(done, n, stats)
         else:
-            def on_batch(done: int, batch: EpisodeBatch, stats: dict[str, float]) -> None:
-                evaluate.window.append(batch)
-                bar.advance(batch.n, checkpoint(done, evaluate(done)) if evaluate.due(done) else None)
-
-            TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(on_batch, start=start)
+            TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(
+                lambda done, batch, stats: after_update(done, batch.n, stats, batch), start=start)
     evaluate.env.close()
-    policy = agent.policy.to("cpu")
-    final = evaluate.history[-1]
-    ckpt = {**policy.to_checkpoint(), "env_id": env_id, "algo": cfg.algo, "method": method,
-            "final_eval": {"episodes": final[0], "mean": final[1], "se": final[2]},
-            "provenance": provenance("train-policy", asdict(cfg),
-                                     {k: v for k, v in (("world", cfg.world), ("data", cfg.data)) if v})}
-    save_checkpoint(out, "policy", ckpt)
-    clear_resume(run.path)
-    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in evaluate.history), method)
-    run.finish({**asdict(res), "output": str(out)})
-    return res
+    return evaluate.history

@@ -1,0 +1,243 @@
+"""Every stage's config: the one place where an option, its default and its help text live.
+
+Each field is one option of the stage's subcommand (``mood collect``, ``mood fit-flow``, ...); the command
+line is generated from these dataclasses (:mod:`mood_cli.cli.options` documents the metadata keys),
+and Python code builds the same configs by keyword. The module imports no torch, so ``mood --help``
+stays fast. Options of ``train-policy`` that set an algorithm's hyper-parameter default to None,
+meaning that algorithm's own default (:mod:`mood_cli.agents.configs`), and apply only to the
+algorithms that have that hyper-parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import Field, dataclass, field, fields
+from typing import Any
+
+from mood_cli.agents.configs import ALGO_CONFIGS
+from mood_cli.core.config import default_of, format_sizes, parse_label_path
+
+__all__ = [
+    "CollectConfig", "SplitConfig", "FitFlowConfig", "FitMapperConfig", "TrainPolicyConfig", "EvaluateConfig",
+    "ReportConfig", "GridErrorsConfig", "STAGE_CONFIGS", "agent_field", "parse_world_spec",
+]
+
+parse_world_spec = parse_label_path  # grid-errors' --world LABEL=PATH
+
+SEED_HELP = "Random seed; the same seed gives the same result on CPU."
+DEVICE_HELP = "cpu, cuda or auto (CUDA when a GPU is visible)."
+QUIET = {"help": "No progress bar.", "flags": ("--quiet", "-q")}
+RESUME = {"help": "Continue a killed run from its run folder's resume.pt (same options); starts fresh when "
+                  "there is none.", "flags": ("--resume",)}
+OUTPUT = {"help": "Output file.", "flags": ("-o", "--output"), "path": True}
+CHECKPOINT_EVERY = "Write resume.pt every N epochs (0: never)."
+ACTIVATION = "Activation: tanh, relu, elu, leaky_relu or silu."
+
+
+def _shown(value: Any) -> str:
+    return format_sizes(value) if isinstance(value, tuple) else f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def agent_field(name: str, help: str | None = None, **metadata: Any) -> Any:
+    """A train-policy option that overrides the hyper-parameter ``name`` of every algorithm that has one.
+
+    Its default is None (each algorithm's own default, listed in the help), it applies only to those
+    algorithms (``only``), and it sets their config field ``name`` (``sets``).
+    """
+    owners = {algo: f for algo, cls in ALGO_CONFIGS.items() for f in fields(cls) if f.name == name}
+    first: Field = next(iter(owners.values()))
+    defaults = {algo: _shown(default_of(f)) for algo, f in owners.items()}
+    if len(set(defaults.values())) == 1 and len(owners) == len(ALGO_CONFIGS):
+        shown = f"default {next(iter(defaults.values()))}"
+    else:
+        shown = "default " + ", ".join(f"{algo} {d}" for algo, d in defaults.items())
+    meta: dict[str, Any] = {"help": f"{help or first.metadata['help'].rstrip('.')} ({shown}).", "sets": name}
+    if len(owners) < len(ALGO_CONFIGS):
+        meta["only"] = {"algo": tuple(owners)}
+    if isinstance(default_of(first), tuple):
+        meta["parse"] = "sizes"
+    return field(default=None, metadata={**meta, **metadata})
+
+
+@dataclass
+class CollectConfig:
+    env: str = field(metadata={"help": "Gymnasium env id, e.g. InvertedPendulum-v5."})
+    episodes: int = field(default=3000, metadata={"help": "Episodes the online REINFORCE collector plays."})
+    output: str = field(default="data.h5", metadata=OUTPUT)
+    seed: int = field(default=0, metadata={"help": SEED_HELP})
+    lr: float = field(default=3e-4, metadata={"help": "Collector learning rate (sets how fast data quality rises)."})
+    gamma: float = field(default=0.99, metadata={"help": "Collector discount factor gamma."})
+    batch_episodes: int = field(default=16, metadata={"help": "Episodes played side by side per update."})
+    episodes_per_update: int = field(default=16, metadata={"help": "Episodes per policy update."})
+    quiet: bool = field(default=False, metadata=QUIET)
+    exhaustive: bool = field(default=False, metadata={
+        "help": "mood/Grid15x15-v0 only: every (free cell, move) pair once, no agent.", "flags": ("--exhaustive",)})
+
+
+@dataclass
+class SplitConfig:
+    data: str = field(metadata={"help": "Data set: an HDF5 file from `mood collect` or D4RL, or a Minari data set "
+                                        "folder.", "argument": True, "path": True})
+    output: str = field(metadata=OUTPUT)
+    quality: str | None = field(default=None, metadata={
+        "help": "low: episodes [0, 2000); medium: [2000, 3000) subsampled to the size of low."})
+    episodes: str | None = field(default=None, metadata={"help": "Any episode range START:STOP."})
+    max_rows: int | None = field(default=None, metadata={"help": "Subsample to at most this many transitions."})
+    seed: int = field(default=0, metadata={"help": SEED_HELP})
+    states: str | None = field(default=None, metadata={
+        "help": "State-index range START:STOP (the grid's cell), e.g. 45:225."})
+
+
+@dataclass
+class FitFlowConfig:
+    data: str = field(metadata={"help": "Training data set: an HDF5 file or a Minari data set folder.",
+                                "argument": True, "path": True})
+    output: str = field(default="flow.pt", metadata=OUTPUT)
+    graph: str | None = field(default=None, metadata={"help": "Causal graph YAML (graphs/*.yaml).", "path": True})
+    epochs: int = field(default=2000, metadata={"help": "Passes over the data (paper: 2000)."})
+    transforms: int = field(default=5, metadata={"help": "Autoregressive transforms (paper: 5)."})
+    hidden: tuple[int, ...] = field(default=(64, 64, 64), metadata={
+        "help": "Conditioner layer sizes (paper: 64,64,64).", "parse": "sizes"})
+    activation: str = field(default="elu", metadata={"help": ACTIVATION})
+    lr: float = field(default=1e-4, metadata={"help": "Adam learning rate (paper: 1e-4)."})
+    weight_decay: float = field(default=1e-5, metadata={"help": "L2 weight regularisation."})
+    batch_size: int = field(default=1024, metadata={"help": "Minibatch size."})
+    noise: float = field(default=0.05, metadata={"help": "Std of the Gaussian noise added to standardised tuples."})
+    holdout: float = field(default=0.1, metadata={"help": "Fraction of tuples held out for the log-likelihood."})
+    seed: int = field(default=0, metadata={"help": SEED_HELP})
+    device: str = field(default="auto", metadata={"help": DEVICE_HELP})
+    quiet: bool = field(default=False, metadata=QUIET)
+    eval_rows: int = field(default=4096, metadata={"help": "Tuples the per-epoch log-likelihood is measured on."})
+    checkpoint_every: int = field(default=50, metadata={"help": CHECKPOINT_EVERY})
+    resume: bool = field(default=False, metadata=RESUME)
+    no_graph: bool = field(default=False, metadata={
+        "help": "Fit a plain MAF without the causal mask (the MOOD-RL baseline).", "flags": ("--no-graph",)})
+
+
+@dataclass
+class FitMapperConfig:
+    data: str = field(metadata={"help": "Training data set (--kind flow: the flow's own).", "argument": True,
+                                "path": True})
+    output: str = field(default="world.pt", metadata=OUTPUT)
+    flow: str | None = field(default=None, metadata={
+        "help": "Flow checkpoint from `mood fit-flow` (--kind flow).", "path": True})
+    kind: str = field(default="flow", metadata={"help": "flow (MOOD-CRL / MOOD-RL), mlp or mopo."})
+    test: str | None = field(default=None, metadata={
+        "help": "A second data set to report one-step errors on.", "path": True})
+    epochs: int = field(default=1000, metadata={"help": "Passes over the data (paper: 1000; mopo: the maximum)."})
+    hidden: tuple[int, ...] = field(default=(512, 512, 512, 512), metadata={
+        "help": "Layer sizes of G or the MLP.", "parse": "sizes", "only": {"kind": ("flow", "mlp")}})
+    activation: str = field(default="leaky_relu", metadata={"help": ACTIVATION, "only": {"kind": ("flow", "mlp")}})
+    lr: float = field(default=1e-4, metadata={"help": "Adam learning rate (paper: 1e-4)."})
+    weight_decay: float = field(default=1e-5, metadata={"help": "L2 weight regularisation."})
+    batch_size: int = field(default=1024, metadata={"help": "Minibatch size."})
+    logp_quantile: float = field(default=0.01, metadata={
+        "help": "Default truncation threshold c: this quantile of the training tuples' log-likelihood.",
+        "only": {"kind": ("flow",)}})
+    mopo_arch: str = field(default="published", metadata={
+        "help": "MOPO ensemble: published (7 x 4x200 swish, 5 elites) or paper (1 x 4x512 ELU).",
+        "only": {"kind": ("mopo",)}})
+    mopo_penalty: float = field(default=1.0, metadata={"help": "MOPO reward penalty lambda.",
+                                                       "only": {"kind": ("mopo",)}})
+    error_rows: int = field(default=20_000, metadata={"help": "Transitions the one-step errors are measured on."})
+    checkpoint_every: int = field(default=50, metadata={"help": CHECKPOINT_EVERY})
+    resume: bool = field(default=False, metadata=RESUME)
+    seed: int = field(default=0, metadata={"help": SEED_HELP})
+    device: str = field(default="auto", metadata={"help": DEVICE_HELP})
+    quiet: bool = field(default=False, metadata=QUIET)
+
+
+@dataclass
+class TrainPolicyConfig:
+    output: str = field(default="policy.pt", metadata=OUTPUT)
+    world: str | None = field(default=None, metadata={
+        "help": "World checkpoint (offline training in the model).", "path": True})
+    env: str | None = field(default=None, metadata={"help": "Train online in this real env instead (Online)."})
+    data: str | None = field(default=None, metadata={
+        "help": "Data set for --algo optidice (model-free, offline).", "path": True})
+    algo: str = field(default="reinforce", metadata={"help": "reinforce, ppo or optidice."})
+    episodes: int = field(default=5000, metadata={"help": "Training episodes (paper: REINFORCE 5000, PPO 3000)."})
+    seed: int = field(default=0, metadata={"help": SEED_HELP})
+    lr: float | None = agent_field("lr", "Policy learning rate")
+    batch_episodes: int | None = agent_field("batch_episodes", "Episodes per rollout batch")
+    eval_every: int = field(default=100, metadata={"help": "Evaluate in the real env every N episodes."})
+    eval_episodes: int = field(default=10, metadata={"help": "Real-env episodes per evaluation."})
+    logp_threshold: float | None = field(default=None, metadata={
+        "help": "Truncate a model episode when log p < c (default: the world's stored c)."})
+    max_steps: int | None = field(default=None, metadata={"help": "Model episode time limit (default: the env's)."})
+    alpha: float | None = agent_field("alpha", "OptiDICE's divergence weight alpha")
+    device: str = field(default="auto", metadata={"help": DEVICE_HELP})
+    quiet: bool = field(default=False, metadata=QUIET)
+    resume: bool = field(default=False, metadata=RESUME)
+    setting: str | None = field(default=None, metadata={
+        "help": "A label recorded in config.yaml for `mood report --grid`, e.g. ppo-low, online-ppo, optidice-low."})
+    ood_bootstrap: bool | None = agent_field(
+        "ood_bootstrap", "PPO in a model: at an OOD truncation (log p < c) bootstrap from the value of the rejected "
+        "next state (--ood-bootstrap), or end the return there as a termination does (--ood-terminal)",
+        flags=("--ood-bootstrap/--ood-terminal",))
+    gamma: float | None = agent_field("gamma")
+    hidden: tuple[int, ...] | None = agent_field(
+        "hidden", "Layer sizes: the policy's (PPO: and the critic's; OptiDICE: its nu and e networks')")
+    max_grad_norm: float | None = agent_field("max_grad_norm")
+    critic_lr: float | None = agent_field("critic_lr", "PPO's critic learning rate")
+    gae_lambda: float | None = agent_field("gae_lambda", "PPO's GAE lambda")
+    ppo_clip: float | None = agent_field("clip", "PPO's clip range epsilon")
+    ppo_epochs: int | None = agent_field("epochs", "PPO's SGD passes over each batch")
+    minibatch_size: int | None = agent_field("minibatch_size", "PPO's steps per minibatch")
+    episodes_per_update: int | None = agent_field("episodes_per_update", "REINFORCE's episodes per policy step")
+    batch_size: int | None = agent_field("batch_size", "OptiDICE's transitions per gradient step")
+    reward_scale: float | None = agent_field("reward_scale", "OptiDICE's scale of the standardised rewards")
+    steps_per_episode: int | None = agent_field("steps_per_episode", "OptiDICE's gradient steps per 'episode'")
+    tensorboard: bool = field(default=False, metadata={
+        "help": "Also write metrics.csv's scalars as TensorBoard event files in the run folder (needs the "
+                "optional tensorboard extra of the package, or pip install tensorboard).", "flags": ("--tensorboard",)})
+
+
+@dataclass
+class EvaluateConfig:
+    policy: str | None = field(default=None, metadata={
+        "help": "Policy checkpoint from `mood train-policy`.", "argument": True, "path": True})
+    env: str | None = field(default=None, metadata={"help": "Env id (default: the policy's own)."})
+    episodes: int = field(default=20, metadata={"help": "Seeded evaluation episodes."})
+    seed: int = field(default=0, metadata={"help": SEED_HELP})
+    random: bool = field(default=False, metadata={"help": "Evaluate a uniform random policy.",
+                                                  "flags": ("--random",)})
+    stochastic: bool = field(default=False, metadata={"help": "Sample actions instead of the mean.",
+                                                      "flags": ("--stochastic",)})
+    json: str | None = field(default=None, metadata={"help": "Also write the result as JSON.", "flags": ("--json",),
+                                                     "path": True})
+
+
+@dataclass
+class ReportConfig:
+    runs: list[str] = field(default_factory=list, metadata={
+        "help": "Run folders of `mood train-policy`.", "argument": True, "path": True})
+    output: str = field(default="report", metadata={**OUTPUT, "help": "Report folder."})
+    data: str | None = field(default=None, metadata={"help": "Training data set, for the top-10% line.",
+                                                     "path": True})
+    random_episodes: int = field(default=20, metadata={"help": "Episodes for the random-policy row (0: skip)."})
+    grid: str | None = field(default=None, metadata={
+        "help": "Instead of RUNS: an experiment folder of examples/Makefile (or its archive of logs, `make "
+                "archive`); draws the paper's figure and table, and lists every counted run in runs.csv.",
+        "path": True})
+
+
+@dataclass
+class GridErrorsConfig:
+    """``worlds``: (label, world checkpoint) pairs; the ratio column divides by ``baseline``'s errors."""
+
+    worlds: list[tuple[str, str]] = field(metadata={
+        "help": "LABEL=WORLD.pt of `mood fit-mapper` (any --kind); repeat it, e.g. --world CNF=world.pt "
+                "--world MLP=mlp.pt.", "flags": ("--world",), "multiple": True, "parse": "label_path"})
+    data: str = field(metadata={"help": "The grid's exhaustive data set (`mood collect --exhaustive`).",
+                                "path": True})
+    output: str = field(default="grid-errors", metadata={**OUTPUT, "help": "Output folder."})
+    baseline: str | None = field(default=None, metadata={
+        "help": "Label the ratio divides by (default: the last --world)."})
+
+
+#: Subcommand -> its config (what :mod:`mood_cli.cli.app` builds each command from).
+STAGE_CONFIGS: dict[str, type] = {
+    "collect": CollectConfig, "split": SplitConfig, "fit-flow": FitFlowConfig, "fit-mapper": FitMapperConfig,
+    "train-policy": TrainPolicyConfig, "evaluate": EvaluateConfig, "report": ReportConfig,
+    "grid-errors": GridErrorsConfig,
+}
