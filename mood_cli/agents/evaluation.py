@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
+from mood_cli.core.stats import mean_se
 from mood_cli.envs.real import RealEnv
 from mood_cli.envs.rollouts import Policy, rollout
 from mood_cli.envs.specs import env_spec
@@ -54,8 +54,7 @@ def evaluate_policy(env: RealEnv, policy: Policy, episodes: int, seed: int = 0,
     if was_training:
         policy.train()
     rets = batch.returns.tolist()
-    mean = sum(rets) / len(rets)
-    var = sum((r - mean) ** 2 for r in rets) / max(len(rets) - 1, 1)
-    return EvalResult(mean, math.sqrt(var / len(rets)), rets, [int(n) for n in batch.lengths])
+    mean, se = mean_se(rets)
+    return EvalResult(mean, se, rets, [int(n) for n in batch.lengths])
 
 

@@ -255,12 +255,31 @@ def _validate(a: dict[str, np.ndarray], attrs: dict[str, Any], path: Path) -> Tr
         raise MoodError(f"{path}: 'rewards' has NaN or inf at row {int(np.argmax(~np.isfinite(rew)))}: "
                         "drop those transitions before fitting")
     terminals, timeouts = a["terminals"].astype(bool).reshape(n), a["timeouts"].astype(bool).reshape(n)
+    ep, ret, step = _episode_columns(a, terminals | timeouts, rew, path)
+    return TransitionData(
+        observations=obs.astype(np.float32),
+        actions=act.astype(np.float32),
+        rewards=rew.astype(np.float32),
+        next_observations=a["next_observations"].astype(np.float32),
+        terminals=terminals,
+        timeouts=timeouts,
+        episode_index=ep,
+        episode_return=ret,
+        step_index=step,
+        attrs=attrs,
+    )
+
+
+def _episode_columns(a: dict[str, np.ndarray], ends: np.ndarray, rew: np.ndarray,
+                     path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``episode_index``, ``episode_return`` and ``step_index``: read where the file has them, else derived
+    from the episode ends (``terminals | timeouts``) and the rewards."""
+    n = len(ends)
     if "episode_index" in a:
         ep = a["episode_index"].astype(np.int64).reshape(-1)
         if ep.shape[0] != n:
             raise MoodError(f"{path}: 'episode_index' has {ep.shape[0]} rows, expected {n}")
     else:
-        ends = terminals | timeouts
         ep = np.concatenate([[0], np.cumsum(ends[:-1])]).astype(np.int64)
     if "episode_return" in a:
         ret = a["episode_return"].astype(np.float32).reshape(-1)
@@ -278,15 +297,4 @@ def _validate(a: dict[str, np.ndarray], attrs: dict[str, Any], path: Path) -> Tr
         new_ep = np.concatenate([[True], ep[1:] != ep[:-1]])
         starts = np.flatnonzero(new_ep)
         step = np.arange(n) - np.repeat(starts, np.diff(np.append(starts, n)))
-    return TransitionData(
-        observations=obs.astype(np.float32),
-        actions=act.astype(np.float32),
-        rewards=rew.astype(np.float32),
-        next_observations=a["next_observations"].astype(np.float32),
-        terminals=terminals,
-        timeouts=timeouts,
-        episode_index=ep,
-        episode_return=ret,
-        step_index=step,
-        attrs=attrs,
-    )
+    return ep, ret, step

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,19 +57,7 @@ def draw_graph(graph: CausalGraph, output: str | Path, title: str | None = None)
     ax.set_yticks(np.arange(-0.5, D, 1), minor=True)
     ax.grid(which="minor", color="#f2f2f2", linewidth=0.5)
     ax.tick_params(which="minor", length=0)
-    for b in bounds[1:-1]:
-        ax.axhline(b - 0.5, color="black", linewidth=1.2)
-        ax.axvline(b - 0.5, color="black", linewidth=1.2)
-    labels = ["s (state)", "a (action)", "s' (next state)", "r (reward)"]
-    for (lo, hi), lab, color in zip(zip(bounds[:-1], bounds[1:], strict=True), labels, _BLOCK_COLORS.values(),
-                                    strict=True):
-        mid, wide = (lo + hi - 1) / 2, hi - lo >= 0.08 * len(lab) * fs
-        ax.text(mid, -1.0, lab if wide else lab.split(" ")[0], ha="center", va="bottom", fontsize=fs + 1,
-                fontweight="bold", color=color)
-        ax.text(D + 1.6, mid, lab, ha="left", va="center", fontsize=fs + 1, fontweight="bold", color=color,
-                rotation=90 if wide else 0)
-    for i, v in enumerate(names):
-        ax.text(D - 0.3, i, f"g{gen[v]}", ha="left", va="center", fontsize=fs - 1, color="#555555")
+    _label_blocks(ax, names, bounds, gen, fs)
     ax.set_xlim(-0.5, D + 1.5)
     ax.set_ylim(D - 0.5, -2.5)
     ax.spines[["top", "right"]].set_visible(False)
@@ -83,3 +72,21 @@ def draw_graph(graph: CausalGraph, output: str | Path, title: str | None = None)
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
     return output
+
+
+def _label_blocks(ax: Any, names: list[str], bounds: list[int], gen: dict[str, int], fs: int) -> None:
+    """Lines between the blocks s, a, s', r, their names on both axes, and each child's generation."""
+    D = len(names)
+    for b in bounds[1:-1]:
+        ax.axhline(b - 0.5, color="black", linewidth=1.2)
+        ax.axvline(b - 0.5, color="black", linewidth=1.2)
+    labels = ["s (state)", "a (action)", "s' (next state)", "r (reward)"]
+    for (lo, hi), lab, color in zip(zip(bounds[:-1], bounds[1:], strict=True), labels, _BLOCK_COLORS.values(),
+                                    strict=True):
+        mid, wide = (lo + hi - 1) / 2, hi - lo >= 0.08 * len(lab) * fs
+        ax.text(mid, -1.0, lab if wide else lab.split(" ")[0], ha="center", va="bottom", fontsize=fs + 1,
+                fontweight="bold", color=color)
+        ax.text(D + 1.6, mid, lab, ha="left", va="center", fontsize=fs + 1, fontweight="bold", color=color,
+                rotation=90 if wide else 0)
+    for i, v in enumerate(names):
+        ax.text(D - 0.3, i, f"g{gen[v]}", ha="left", va="center", fontsize=fs - 1, color="#555555")

@@ -165,6 +165,35 @@ def run_grid_report(root: str, output: str) -> ReportResult:
     root_path = Path(root)
     if not root_path.is_dir():
         raise MoodError(f"experiment folder {root} does not exist: run examples/Makefile first")
+    cells, budgets, unfinished, per_run = _grid_cells(root_path)
+    if not cells and unfinished:
+        raise MoodError(f"none of the {len(unfinished)} train-policy runs under {root} has finished (no result.json): "
+                        "let them finish, or rerun examples/Makefile, which resumes them")
+    if not cells:
+        raise MoodError(f"no train-policy runs tagged with --setting under {root}: run examples/Makefile")
+    envs = sorted({k[0] for k in cells}, key=lambda e: [*PAPER_ENVS, e].index(e))
+    tops = _grid_tops(root_path, envs)
+    rows, md = _grid_table(cells, envs, tops)
+    md.write("\nTraining episodes at the final point: "
+             + ", ".join(f"{algo} {' / '.join(map(str, sorted(n)))}" for algo, n in sorted(budgets.items())) + "\n")
+    if unfinished:
+        md.write(f"\nNot counted, unfinished ({len(unfinished)}): " + ", ".join(unfinished) + "\n")
+    out = Path(output)
+    out.mkdir(parents=True, exist_ok=True)
+    table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "figure.png"
+    runs_path = out / "runs.csv"
+    with atomic_write(table_path) as tmp:
+        tmp.write_text(md.getvalue())
+    write_csv(csv_path, rows)
+    per_run.sort(key=lambda r: ([*PAPER_ENVS, r["env"]].index(r["env"]), r["setting"], r["method"], r["seed"]))
+    write_csv(runs_path, per_run)
+    _grid_figure(cells, tops, envs, plot_path)
+    return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows, runs_path)
+
+
+def _grid_cells(root_path: Path) -> tuple[dict, dict[str, set[int]], list[str], list[dict]]:
+    """The finished runs under ``root_path`` by (env, setting, method) cell, the training episodes at each
+    algorithm's final points, the unfinished run folders, and one row per counted run."""
     cells: dict[tuple[str, str, str], list[dict]] = {}
     budgets: dict[str, set[int]] = {}  # algorithm -> training episodes at the counted runs' final points
     unfinished: list[str] = []
@@ -187,12 +216,12 @@ def run_grid_report(root: str, output: str) -> ReportResult:
                             "return": run["curve"][-1][1], "episodes": run["curve"][-1][0],
                             "wall_s": _result(cfg_path.parent).get("wall_s", ""),
                             "folder": cfg_path.parent.relative_to(root_path).as_posix()})
-    if not cells and unfinished:
-        raise MoodError(f"none of the {len(unfinished)} train-policy runs under {root} has finished (no result.json): "
-                        "let them finish, or rerun examples/Makefile, which resumes them")
-    if not cells:
-        raise MoodError(f"no train-policy runs tagged with --setting under {root}: run examples/Makefile")
-    envs = sorted({k[0] for k in cells}, key=lambda e: [*PAPER_ENVS, e].index(e))
+    return cells, budgets, unfinished, per_run
+
+
+def _grid_tops(root_path: Path, envs: list[str]) -> dict[tuple[str, str], float]:
+    """The top-10% return of each env's low and medium split: from the data set, or from an archive's
+    ``splits.json`` when the data is not there."""
     tops = {}
     for env in envs:
         archived = root_path / env / "splits.json"  # an archive of the logs (scripts/archive_runs.py) keeps no data
@@ -205,6 +234,11 @@ def run_grid_report(root: str, output: str) -> ReportResult:
                 tops[(env, q)] = load_dataset(path).top_return(0.1)
             elif isinstance(entry, dict) and isinstance(entry.get("top10_return"), (int, float)):
                 tops[(env, q)] = float(entry["top10_return"])
+    return tops
+
+
+def _grid_table(cells: dict, envs: list[str], tops: dict) -> tuple[list[dict], io.StringIO]:
+    """One row per (env, setting, method) cell and the Markdown table beside the paper's numbers."""
     rows, md = [], io.StringIO()
     md.write("| env | setting | " + " | ".join(METHODS) + " | top 10% of data |\n")
     md.write("|---|---|" + "---|" * (len(METHODS) + 1) + "\n")
@@ -226,21 +260,7 @@ def run_grid_report(root: str, output: str) -> ReportResult:
             top = tops.get((env, setting.split("-")[1]))
             line.append(("-" if top is None else f"{top:z.0f}") + (f" [paper {paper[-1]}]" if paper else ""))
             md.write("| " + " | ".join(line) + " |\n")
-    md.write("\nTraining episodes at the final point: "
-             + ", ".join(f"{algo} {' / '.join(map(str, sorted(n)))}" for algo, n in sorted(budgets.items())) + "\n")
-    if unfinished:
-        md.write(f"\nNot counted, unfinished ({len(unfinished)}): " + ", ".join(unfinished) + "\n")
-    out = Path(output)
-    out.mkdir(parents=True, exist_ok=True)
-    table_path, csv_path, plot_path = out / "results.md", out / "results.csv", out / "figure.png"
-    runs_path = out / "runs.csv"
-    with atomic_write(table_path) as tmp:
-        tmp.write_text(md.getvalue())
-    write_csv(csv_path, rows)
-    per_run.sort(key=lambda r: ([*PAPER_ENVS, r["env"]].index(r["env"]), r["setting"], r["method"], r["seed"]))
-    write_csv(runs_path, per_run)
-    _grid_figure(cells, tops, envs, plot_path)
-    return ReportResult(md.getvalue(), table_path, csv_path, plot_path, rows, runs_path)
+    return rows, md
 
 
 def _result(folder: Path) -> dict:

@@ -1,10 +1,10 @@
 """Any world checkpoint as a standard gymnasium environment, ``mood/World-v0``.
 
-Example:
+Example (it needs a world checkpoint of ``mood fit-mapper``, so the test suite skips it):
     >>> import gymnasium, mood_cli
-    >>> env = gymnasium.make("mood/World-v0", world="runs/ip/world.pt")
-    >>> obs, info = env.reset(seed=0)
-    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> env = gymnasium.make("mood/World-v0", world="runs/ip/world.pt")  # doctest: +SKIP
+    >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())  # doctest: +SKIP
 
 ``terminated`` is the env's own termination rule applied to the predicted next state;
 ``truncated`` is set when the step's log-likelihood is below the threshold ``c`` (or the

@@ -25,6 +25,7 @@ from torch.nn import functional as F
 
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import loop_state, restore_loop
+from mood_cli.models.layers import ACTIVATIONS
 from mood_cli.models.worlds.base import WorldModel
 from mood_cli.models.worlds.mlp import mlp_targets
 
@@ -54,7 +55,7 @@ class GaussianEnsemble(nn.Module):
 
     def __init__(self, inp: int, out: int, members: int, hidden: list[int], activation: str) -> None:
         super().__init__()
-        act = {"silu": nn.SiLU, "elu": nn.ELU, "relu": nn.ReLU}[activation]
+        act = ACTIVATIONS[activation]
         sizes = [inp, *hidden]
         layers: list[nn.Module] = []
         for a, b in zip(sizes[:-1], sizes[1:], strict=True):
@@ -160,7 +161,6 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
     best = [math.inf] * members
     best_state = {k: v.clone() for k, v in ens.state_dict().items()}
     stale, epoch = 0, 0
-    n_tr = len(tr)
     if restore is not None:
         ens.load_state_dict(restore["ensemble"])
         epoch = restore_loop(restore, opt, gen)
@@ -176,30 +176,10 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
 
     while epoch < max_epochs:
         epoch += 1
-        idx = torch.stack([tr[torch.randperm(n_tr, generator=gen).to(s.device)] for _ in range(members)])
-        total = 0.0
-        for start in range(0, n_tr, batch_size):
-            rows = idx[:, start:start + batch_size]
-            loss = ens.nll(x[rows], y[rows])
-            if not torch.isfinite(loss):
-                raise MoodError(f"the MOPO ensemble diverged at epoch {epoch}: lower --lr")
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            total += loss.item() * rows.shape[1]
+        loss = _train_epoch(ens, opt, x, y, tr, batch_size, gen, epoch)
         mse = holdout_mse()
-        improved = False
-        state = ens.state_dict()
-        for i, v in enumerate(mse):
-            if (best[i] - v) / max(abs(best[i]), 1e-12) > 0.01 or best[i] == math.inf:
-                best[i] = v
-                improved = True
-                for k, t in state.items():
-                    if t.dim() >= 1 and t.shape[0] == members and k not in ("max_logvar", "min_logvar"):
-                        best_state[k][i] = t[i].detach().clone()
-                    elif k in ("max_logvar", "min_logvar"):
-                        best_state[k] = t.detach().clone()
-        on_epoch(epoch, total / n_tr, mse)
+        improved = _keep_best(ens, mse, best, best_state)
+        on_epoch(epoch, loss, mse)
         stale = 0 if improved else stale + 1
         if stale >= patience:
             break
@@ -211,3 +191,37 @@ def fit_ensemble(world: MopoWorld, s: Tensor, a: Tensor, s_next: Tensor, r: Tens
     k = len(world.elites)
     world.elites = torch.as_tensor(sorted(range(members), key=lambda i: final[i])[:k], device=s.device)
     return {"epochs": epoch, "holdout_mse": final, "elites": world.elites.tolist(), "holdout_rows": n_hold}
+
+
+def _train_epoch(ens: GaussianEnsemble, opt: torch.optim.Optimizer, x: Tensor, y: Tensor, tr: Tensor,
+                 batch_size: int, gen: torch.Generator, epoch: int) -> float:
+    """One pass over the training rows, each member in its own seeded order; the mean NLL."""
+    n_tr = len(tr)
+    idx = torch.stack([tr[torch.randperm(n_tr, generator=gen).to(x.device)] for _ in range(ens.members)])
+    total = 0.0
+    for start in range(0, n_tr, batch_size):
+        rows = idx[:, start:start + batch_size]
+        loss = ens.nll(x[rows], y[rows])
+        if not torch.isfinite(loss):
+            raise MoodError(f"the MOPO ensemble diverged at epoch {epoch}: lower --lr")
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        total += loss.item() * rows.shape[1]
+    return total / n_tr
+
+
+def _keep_best(ens: GaussianEnsemble, mse: list[float], best: list[float], best_state: dict[str, Tensor]) -> bool:
+    """Keep the weights of every member whose holdout MSE improved by more than 1% (in place); whether any did."""
+    improved = False
+    state = ens.state_dict()
+    for i, v in enumerate(mse):
+        if (best[i] - v) / max(abs(best[i]), 1e-12) > 0.01 or best[i] == math.inf:
+            best[i] = v
+            improved = True
+            for k, t in state.items():
+                if t.dim() >= 1 and t.shape[0] == ens.members and k not in ("max_logvar", "min_logvar"):
+                    best_state[k][i] = t[i].detach().clone()
+                elif k in ("max_logvar", "min_logvar"):
+                    best_state[k] = t.detach().clone()
+    return improved
