@@ -28,7 +28,7 @@ def test_archive_keeps_logs_and_split_tops_and_reports_the_same(ip_data, tmp_pat
     for seed in (0, 1):
         run_train_policy(TrainPolicyConfig(str(env / "online-ppo" / f"seed{seed}.pt"), env="InvertedPendulum-v5",
                                            algo="ppo", episodes=4, batch_episodes=2, eval_every=2, eval_episodes=2,
-                                           max_steps=25, seed=seed, setting="online-ppo", quiet=True))
+                                           seed=seed, setting="online-ppo", quiet=True))
     (env / "online-ppo" / "seed1" / "result.json").unlink()  # a run still going: not archived
     before = run_grid_report(str(src), str(tmp_path / "r1"))
 

@@ -38,7 +38,8 @@ def fit_world(data, out_dir, kind: str):
                                    epochs=1, hidden=(16, 16), quiet=True))
         run_fit_mapper(FitMapperConfig(str(data), str(out), str(flow), epochs=1, hidden=(32, 32), quiet=True))
     else:
-        run_fit_mapper(FitMapperConfig(str(data), str(out), kind=kind, epochs=2, hidden=(32, 32), quiet=True))
+        small = {"hidden": (32, 32)} if kind == "mlp" else {}  # MOPO's architecture is --mopo-arch's
+        run_fit_mapper(FitMapperConfig(str(data), str(out), kind=kind, epochs=2, quiet=True, **small))
     return out
 
 
@@ -163,14 +164,41 @@ def test_soft_chi2_conjugate_is_smooth_at_zero():
     assert abs(f[1]) < 1e-8 and torch.allclose(f, y, atol=1e-6)  # f*(y) ~ y near 0
 
 
+STATS = {"reinforce": ["loss", "return_mean", "return_std"],
+         "ppo": ["policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "explained_variance"],
+         "optidice": ["nu_loss", "e_loss", "policy_loss", "w_mean", "w_std", "w_max", "lambda"]}
+MODEL = ["model_return", "model_length", "truncation_rate", "termination_rate"]
+DIMS = {"InvertedPendulum-v5": (4, 1), "Hopper-v5": (11, 3)}
+
+
+def metric_rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def _train(tmp_path, name, **kw):
+    """Train 4 episodes (2 per batch, an evaluation after each); check what every such run must show."""
     tmp_path.mkdir(parents=True, exist_ok=True)
     out = tmp_path / f"{name}.pt"
     res = run_train_policy(TrainPolicyConfig(str(out), episodes=4, batch_episodes=2, eval_every=2, eval_episodes=2,
-                                             max_steps=25, quiet=True, **kw))
+                                             max_steps=25 if "world" in kw else None, quiet=True, device="cpu", **kw))
     assert out.is_file() and math.isfinite(res.final_real_return)
-    rows = (tmp_path / name / "metrics.csv").read_text().splitlines()
-    assert len(rows) == 4 and rows[0].split(",")[1:4] == ["episodes", "real_return", "real_return_se"]
+    rows = metric_rows(tmp_path / name / "metrics.csv")
+    algo = kw.get("algo", "reinforce")
+    model = MODEL if algo != "optidice" else []
+    assert list(rows[0]) == ["wall_s", "episodes", "real_return", "real_return_se", *model, *STATS[algo]]
+    assert [int(r["episodes"]) for r in rows] == [0, 2, 4]
+    assert all(v == "nan" for k, v in rows[0].items() if k in model + STATS[algo])  # before any update
+    for r in rows[1:]:
+        assert all(math.isfinite(float(r[k])) for k in STATS[algo] if k != "explained_variance")
+        if model:
+            assert 0 < float(r["model_length"]) <= (25 if "world" in kw else 1000)
+            assert 0 <= float(r["truncation_rate"]) <= 1 and 0 <= float(r["termination_rate"]) <= 1
+    blob = load_checkpoint(out, "policy")
+    env_id = blob["env_id"]
+    assert (blob["policy_config"]["obs_dim"], blob["policy_config"]["act_dim"]) == DIMS[env_id]
+    assert blob["final_eval"]["mean"] == res.final_real_return == float(rows[-1]["real_return"])
+    assert not torch.allclose(blob["policy_state"]["log_std"], torch.tensor(-0.5))  # the updates reached the policy
     return res
 
 
@@ -180,6 +208,14 @@ def test_every_algorithm_in_every_world_on_inverted_pendulum(worlds, tmp_path, a
     for kind in KINDS:
         assert _train(tmp_path, f"{kind}_{algo}", world=str(worlds[kind]), algo=algo).method == labels[kind]
     assert _train(tmp_path, f"online_{algo}", env="InvertedPendulum-v5", algo=algo).method == "Online"
+    # the same seed gives the same run: identical metrics (but the clock) and identical weights
+    _train(tmp_path, f"causal_{algo}_again", world=str(worlds["causal"]), algo=algo)
+    strip = [{k: v for k, v in r.items() if k != "wall_s"} for r in metric_rows(tmp_path / f"causal_{algo}" /
+                                                                                  "metrics.csv")]
+    assert strip == [{k: v for k, v in r.items() if k != "wall_s"}
+                     for r in metric_rows(tmp_path / f"causal_{algo}_again" / "metrics.csv")]
+    a, b = (load_checkpoint(tmp_path / f"causal_{algo}{s}.pt", "policy")["policy_state"] for s in ("", "_again"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
@@ -224,7 +260,24 @@ def test_grid_report_places_runs_in_the_papers_cells(worlds, ip_data, tmp_path):
 
 
 def test_optidice_learns_from_data_alone(ip_data, tmp_path):
-    assert _train(tmp_path, "optidice", data=str(ip_data), algo="optidice").method == "OptiDICE"
+    """300 gradient steps on the data alone raise the real return; the same seed gives the same run."""
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / f"{name}.pt"
+        run_train_policy(TrainPolicyConfig(str(out), data=str(ip_data), algo="optidice", episodes=30, eval_every=10,
+                                           eval_episodes=2, quiet=True, device="cpu"))
+        runs.append((load_checkpoint(out, "policy"), metric_rows(tmp_path / name / "metrics.csv")))
+    (blob, rows), (blob_b, rows_b) = runs
+    assert blob["method"] == "OptiDICE" and list(rows[0])[4:] == STATS["optidice"]
+    assert [int(r["episodes"]) for r in rows] == [0, 10, 20, 30]
+    real = [float(r["real_return"]) for r in rows]
+    assert real[-1] > 1.5 * real[0], real  # the untrained policy's return, then the learned one's (measured 25 -> 82)
+    losses = [float(r["policy_loss"]) for r in rows[1:]]
+    assert losses[-1] < losses[0]
+    assert all(float(r["w_mean"]) > 0 and float(r["w_max"]) >= float(r["w_mean"]) for r in rows[1:])  # w >= 0
+    assert all(torch.equal(blob["policy_state"][k], blob_b["policy_state"][k]) for k in blob["policy_state"])
+    assert [{k: v for k, v in r.items() if k != "wall_s"} for r in rows] == \
+        [{k: v for k, v in r.items() if k != "wall_s"} for r in rows_b]
 
 
 def test_every_world_and_algorithm_on_hopper(tmp_path):
@@ -236,4 +289,7 @@ def test_every_world_and_algorithm_on_hopper(tmp_path):
             _train(tmp_path, f"h_{kind}_{algo}", world=str(world), algo=algo)
     _train(tmp_path, "h_online", env="Hopper-v5", algo="ppo")
     _train(tmp_path, "h_optidice", data=str(data), algo="optidice")
-    assert np.isfinite(load_checkpoint(tmp_path / "h_mopo_ppo.pt", "policy")["final_eval"]["mean"])
+    # every world applies Hopper's termination rule: its rate is a measured fraction in every row
+    rates = [float(r["termination_rate"]) for k in KINDS
+             for r in metric_rows(tmp_path / f"h_{k}_ppo" / "metrics.csv")[1:]]
+    assert np.isfinite(rates).all() and all(0 <= x <= 1 for x in rates)

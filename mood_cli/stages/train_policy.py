@@ -33,7 +33,7 @@ from mood_cli.core.stage import StageRun
 from mood_cli.core.stats import WindowMeans
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts
-from mood_cli.envs.rollouts import EpisodeBatch
+from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.model_env import ModelEnv
 from mood_cli.stages.configs import TrainPolicyConfig
@@ -134,7 +134,8 @@ def _optidice(cfg: TrainPolicyConfig, device: torch.device) -> tuple[OptiDICE, s
     return OptiDICE(policy.to(device), data, OptiDICEConfig(**overrides(cfg)), device), data.env_id
 
 
-def _train_env(cfg: TrainPolicyConfig, blob: dict | None, device: torch.device) -> tuple[Any, str, float | None]:
+def _train_env(cfg: TrainPolicyConfig, blob: dict | None,
+               device: torch.device) -> tuple[BatchEnv, str, float | None]:
     """The env a rollout algorithm trains in (a world model as a ModelEnv, or the real env), its env id and
     the log-likelihood threshold c used."""
     if blob is None:
@@ -151,7 +152,8 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     blob = load_checkpoint(cfg.world, "world") if cfg.world else None
-    train_env, threshold = None, None
+    train_env: BatchEnv | None = None
+    threshold = None
     if cfg.algo == "optidice":
         agent, env_id = _optidice(cfg, device)
     else:
@@ -174,7 +176,7 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     return res
 
 
-def _train(cfg: TrainPolicyConfig, run: StageRun, agent: Agent, train_env: Any, device: torch.device,
+def _train(cfg: TrainPolicyConfig, run: StageRun, agent: Agent, train_env: BatchEnv | None, device: torch.device,
            record: dict[str, Any]) -> list[tuple[int, float, float]]:
     """Train ``agent`` for ``cfg.episodes`` episodes with an evaluation row (and a resume checkpoint) every
     ``eval_every``; returns the evaluations (episodes, mean, standard error)."""
