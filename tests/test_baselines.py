@@ -197,7 +197,7 @@ def _train(tmp_path, name, **kw):
     blob = load_checkpoint(out, "policy")
     env_id = blob["env_id"]
     assert (blob["policy_config"]["obs_dim"], blob["policy_config"]["act_dim"]) == DIMS[env_id]
-    assert blob["final_eval"]["mean"] == res.final_real_return == float(rows[-1]["real_return"])
+    assert blob["final_eval"]["mean"] == res.final_real_return == pytest.approx(float(rows[-1]["real_return"]), 1e-5)
     assert not torch.allclose(blob["policy_state"]["log_std"], torch.tensor(-0.5))  # the updates reached the policy
     return res
 

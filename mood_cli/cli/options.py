@@ -20,7 +20,7 @@ for an optional value, ``list[str]`` for a repeatable option); its metadata may 
 - ``parse``: the name of a parser in :data:`mood_cli.core.config.PARSERS` (``sizes``: ``64,64`` ->
   ``(64, 64)``; ``label_path``: ``LABEL=PATH`` -> ``(label, path)``; ``assignment``: ``NAME=VALUE`` ->
   ``(name, float)``) or a function ``str -> value``; a parse error is one ``error:`` line;
-- ``path``: True to show ``PATH`` as the value's name in the help;
+- ``path``: True to show ``PATH`` as the value's name in the help (``metavar``: any other name);
 - ``only``: ``{"other_field": (values...)}``: the option applies only while that field has one of the
   values; the stage calls :func:`mood_cli.core.config.check_applicable`, so a misplaced option is an
   error, not silently dropped;
@@ -113,8 +113,8 @@ def _param_info(f: Field) -> Any:
     if "help" not in meta:
         raise TypeError(f"config field {f.name} has no help text: add metadata={{'help': ...}}")
     kw: dict[str, Any] = {"help": meta["help"]}
-    if meta.get("path"):
-        kw["metavar"] = "PATH"
+    if meta.get("metavar") or meta.get("path"):
+        kw["metavar"] = meta.get("metavar") or "PATH"
     if meta.get("argument"):
         return typer.Argument(**kw)
     names = meta.get("flags") or (flag(f),)

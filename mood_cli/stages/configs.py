@@ -227,7 +227,8 @@ class GridErrorsConfig:
 
     worlds: list[tuple[str, str]] = field(metadata={
         "help": "LABEL=WORLD.pt of `mood fit-mapper` (any --kind); repeat it, e.g. --world CNF=world.pt "
-                "--world MLP=mlp.pt.", "flags": ("--world",), "multiple": True, "parse": "label_path"})
+                "--world MLP=mlp.pt.", "flags": ("--world",), "multiple": True, "parse": "label_path",
+        "metavar": "LABEL=PATH"})
     data: str = field(metadata={"help": "The grid's exhaustive data set (`mood collect --exhaustive`).",
                                 "path": True})
     output: str = field(default="grid-errors", metadata={**OUTPUT, "help": "Output folder."})
