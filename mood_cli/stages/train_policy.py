@@ -72,6 +72,9 @@ def _check(cfg: TrainPolicyConfig) -> None:
     elif (cfg.world is None) == (cfg.env is None) or cfg.data:
         raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
                         "--data is for --algo optidice")
+    if cfg.ood_bootstrap is not None and cfg.algo != "ppo":
+        raise MoodError("--ood-bootstrap/--ood-terminal are PPO's: REINFORCE's Monte-Carlo return never bootstraps "
+                        "and OptiDICE has no model; drop the flag or use --algo ppo")
     check_applicable(cfg)
     if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None):
         raise MoodError("--logp-threshold and --max-steps apply to training in a --world model: drop them")
