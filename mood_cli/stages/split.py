@@ -15,7 +15,7 @@ with no flags; on a data set that names an env it must agree.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +25,7 @@ from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import TransitionData, load_dataset, save_dataset
 from mood_cli.envs.grid import GRID_ID, state_index
 from mood_cli.envs.real import env_facts, resolve_env
+from mood_cli.stages.configs import SplitConfig
 
 __all__ = ["SplitConfig", "SplitResult", "run_split", "parse_range", "state_rows", "stamp_env", "QUALITIES"]
 
@@ -41,21 +42,6 @@ def parse_range(text: str) -> tuple[int, int]:
     if start < 0 or stop <= start:
         raise MoodError(f"range '{text}' is empty or negative: need 0 <= START < STOP")
     return start, stop
-
-
-@dataclass
-class SplitConfig:
-    data: str
-    output: str
-    quality: str | None = None
-    episodes: str | None = None
-    max_rows: int | None = None
-    seed: int = 0
-    states: str | None = None
-    env: str | None = field(default=None, metadata={
-        "help": "Stamp this env id into a data set that names none (e.g. a D4RL file); checked against its dims."})
-    env_module: str | None = field(default=None, metadata={
-        "help": "Import this module first (it registers your env with gymnasium); the same as --env MODULE:EnvId."})
 
 
 @dataclass
