@@ -217,6 +217,9 @@ def bad_inputs(tmp_path_factory, ip_data):
     ("policy of another env", ["--actions", "POLICY"], "acts on Hopper-v5"),
     ("unknown action source", ["--actions", "sideways"], "is not one of data, random"),
     ("truth on the grid", ["WORLD=grid.pt", "DATA=grid.h5", "--truth"], "cannot restore the simulator state"),
+    ("--env of another env", ["--env", "Hopper-v5"], "but --env says Hopper-v5"),
+    ("--env-module without --env", ["--env-module", "json"], "--env-module MODULE needs --env"),
+    ("--do without a value", ["--do", "pole_angle"], "must be NAME=VALUE with a number VALUE"),
 ])
 def test_cli_bad_input(ip_world, ip_data, bad_inputs, tmp_path, case, args, needle):
     world, data = str(ip_world), str(ip_data)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,12 +37,14 @@ from mood_cli.core.artifacts import atomic_write, check_output_path, load_checkp
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.data.datasets import TransitionData, load_dataset
+from mood_cli.envs.real import resolve_env
 from mood_cli.envs.restore import RESTORE_TOL, Simulator, check_restoration, restorable
 from mood_cli.graphs.format import REWARD, next_name
 from mood_cli.models.counterfactual import block_log_prob
 from mood_cli.models.worlds import WorldModel, world_from_checkpoint
 from mood_cli.models.worlds.base import usable
 from mood_cli.models.worlds.flow import FlowWorld
+from mood_cli.stages.configs import CounterfactualConfig
 
 __all__ = ["QUERIES", "ACTION_SOURCES", "CounterfactualConfig", "CounterfactualResult", "variable_names",
            "parse_do", "choose_actions", "run_counterfactual"]
@@ -50,32 +52,6 @@ __all__ = ["QUERIES", "ACTION_SOURCES", "CounterfactualConfig", "CounterfactualR
 QUERIES = ("counterfactual", "interventional")
 ACTION_SOURCES = ("data", "random", "shuffled", "zero")  # or a policy checkpoint's path
 CHUNK = 4096
-
-
-@dataclass
-class CounterfactualConfig:
-    world: str = field(metadata={"help": "World checkpoint of `mood fit-mapper` (any --kind)."})
-    data: str = field(metadata={"help": "Data set whose rows are the factual transitions."})
-    output: str = field(metadata={"help": "Output HDF5 file."})
-    query: str = field(default="counterfactual", metadata={
-        "help": "counterfactual (abduction from the factual row; flow worlds) or interventional (the world's "
-                "prediction from (s*, a*); every world)."})
-    actions: str = field(default="data", metadata={
-        "help": "The alternative action of each row: data (its own: the identity intervention), random "
-                "(uniform in the bounds), shuffled (another row's), zero, or a policy checkpoint POLICY.pt."})
-    do: list[str] = field(default_factory=list, metadata={
-        "help": "NAME=VALUE: set a variable of the world's graph (a state or action name; next_<state> and "
-                "reward too for --query counterfactual); repeatable."})
-    rows: int | None = field(default=None, metadata={"help": "A seeded sample of this many factual rows "
-                                                             "(default: all)."})
-    truth: bool = field(default=False, metadata={"help": "Also step the simulator from each restored state "
-                                                         "(MuJoCo envs) and report the errors."})
-    support: str | None = field(default=None, metadata={
-        "help": "A flow world fitted with a graph whose log p(s*, a*) decides the in-support split (default: "
-                "WORLD, when it is one)."})
-    seed: int = field(default=0, metadata={"help": "Seed of the row sample and of random / shuffled actions."})
-    json: str | None = field(default=None, metadata={"help": "Also write the summary as JSON."})
-    device: str = field(default="cpu", metadata={"help": "cpu, cuda or auto."})
 
 
 @dataclass
@@ -94,28 +70,20 @@ def variable_names(blob: dict[str, Any]) -> tuple[list[str], list[str]]:
     return [*state, *action, *map(next_name, state), REWARD], [*state, *action]
 
 
-def parse_do(specs: list[str], names: list[str], allowed: list[str], facts: dict[str, Any],
+def parse_do(assignments: list[tuple[str, float]], names: list[str], allowed: list[str], facts: dict[str, Any],
              query: str) -> dict[int, float]:
-    """``--do NAME=VALUE`` options as ``{variable index: value}``, checked against the names and bounds."""
+    """``--do NAME=VALUE`` pairs as ``{variable index: value}``, checked against the names and bounds."""
     n = int(facts["obs_dim"])
     out: dict[int, float] = {}
-    for spec in specs:
-        name, sep, text = spec.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise MoodError(f"--do '{spec}' must be NAME=VALUE, e.g. --do {names[0]}=0.1")
+    for name, value in assignments:
         if name not in names:
             raise MoodError(f"--do {name}: no variable of that name in the world's graph; known are "
                             f"{', '.join(names)}")
         if name not in allowed and query == "interventional":
             raise MoodError(f"--do {name}: an interventional query sets state and action variables only "
                             f"({', '.join(allowed)}); use --query counterfactual to set {name}")
-        try:
-            value = float(text)
-        except ValueError:
-            raise MoodError(f"--do {spec}: the value '{text}' is not a number") from None
         if not math.isfinite(value):
-            raise MoodError(f"--do {spec}: the value must be finite")
+            raise MoodError(f"--do {name}={value}: the value must be finite")
         i = names.index(name)
         if i in out:
             raise MoodError(f"--do {name} is given twice: give each variable one value")
@@ -206,8 +174,8 @@ def _mae(pred_s: np.ndarray, pred_r: np.ndarray, s: np.ndarray, true_s: np.ndarr
             "reward_mae": float(np.abs(pr - true_r)[mask].mean()), "unusable": int((~ok & mask).sum())}
 
 
-def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
-    """Answer the query for every selected row; write OUT.h5 (and ``--json``) atomically."""
+def _check_query(cfg: CounterfactualConfig) -> list[str]:
+    """The option checks that need no file; returns the stage's input paths."""
     if cfg.query not in QUERIES:
         raise MoodError(f"--query '{cfg.query}' is not one of {', '.join(QUERIES)}")
     if cfg.rows is not None and cfg.rows < 1:
@@ -215,6 +183,123 @@ def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
     inputs = [cfg.world, cfg.data] + [p for p in (cfg.support,) if p]
     if cfg.actions.endswith(".pt"):
         inputs.append(cfg.actions)
+    return inputs
+
+
+def _intervention(cfg: CounterfactualConfig, data: TransitionData, facts: dict[str, Any], do: dict[int, float],
+                  rows: np.ndarray) -> tuple[dict[str, np.ndarray], dict[int, Any]]:
+    """The factual columns, ``s*`` and ``a*`` of the rows, and the full ``do`` of the counterfactual query."""
+    n, m = data.obs_dim, data.act_dim
+    a_star = choose_actions(cfg.actions, data, rows, facts, cfg.seed).copy()
+    s = data.observations[rows].astype(np.float32)
+    full_do: dict[int, Any] = {n + j: a_star[:, j] for j in range(m)}
+    full_do.update(do)  # a --do on an action overrides --actions in that dimension
+    s_star = s.copy()
+    for i, v in do.items():
+        if i < n:
+            s_star[:, i] = v
+        elif i < n + m:
+            a_star[:, i - n] = v
+    cols = {"row_index": rows.astype(np.int64), "observations": s, "actions": data.actions[rows].astype(np.float32),
+            "next_observations": data.next_observations[rows].astype(np.float32),
+            "rewards": data.rewards[rows].astype(np.float32), "do_observations": s_star, "do_actions": a_star}
+    return cols, full_do
+
+
+@torch.no_grad()
+def _answer(cfg: CounterfactualConfig, world: WorldModel, cols: dict[str, np.ndarray], full_do: dict[int, Any],
+            n: int, m: int, device: torch.device) -> dict[str, np.ndarray]:
+    """The answer's columns ``cf_*``: the counterfactual tuple, or the interventional prediction from (s*, a*)."""
+    T = {k: torch.as_tensor(cols[k], device=device) for k in ("observations", "actions", "next_observations",
+                                                              "rewards", "do_observations", "do_actions")}
+    if cfg.query == "counterfactual":
+        x = torch.cat([T["observations"], T["actions"], T["next_observations"], T["rewards"][:, None]], dim=1)
+        do_t = {k: torch.as_tensor(v, device=device) if isinstance(v, np.ndarray) else v for k, v in full_do.items()}
+        xs, logps = [], []
+        for i in range(0, len(x), CHUNK):
+            chunk_do = {k: (v[i:i + CHUNK] if isinstance(v, torch.Tensor) else v) for k, v in do_t.items()}
+            x_cf, lp = world.counterfactual_tuple(x[i:i + CHUNK], chunk_do)
+            xs.append(x_cf)
+            logps.append(lp)
+        x_cf, log_p = torch.cat(xs), torch.cat(logps)
+        cf_s, cf_a, cf_s2, cf_r = x_cf[:, :n], x_cf[:, n:n + m], x_cf[:, n + m:2 * n + m], x_cf[:, -1]
+    else:
+        cf_s, cf_a = T["do_observations"], T["do_actions"]
+        cf_s2, cf_r, log_p = _batched(world.interventional, cf_s, cf_a)  # a flow's log p of its answer
+    return {k: v.detach().cpu().numpy().astype(np.float32) for k, v in (
+        ("cf_observations", cf_s), ("cf_actions", cf_a), ("cf_next_observations", cf_s2), ("cf_rewards", cf_r),
+        ("cf_log_prob", log_p))}
+
+
+@torch.no_grad()
+def _support_split(cfg: CounterfactualConfig, sw: FlowWorld, sblob: dict, data: TransitionData,
+                   cols: dict[str, np.ndarray], device: torch.device) -> dict[str, Any]:
+    """``log p(s*, a*)`` per row and the in-support flags (at least the ``logp_quantile`` of the data's)."""
+    n, m = data.obs_dim, data.act_dim
+    q = float(sblob.get("logp_quantile") or 0.01)
+    sw = sw.to(device)
+    s_star, a_star = (torch.as_tensor(cols[k], device=device) for k in ("do_observations", "do_actions"))
+    x_sa = torch.cat([s_star, a_star, s_star, torch.zeros(len(s_star), 1, device=device)], 1)
+    lp_sa = torch.cat([block_log_prob(sw.flow, x_sa[i:i + CHUNK], n + m) for i in range(0, len(x_sa), CHUNK)])
+    total = len(data)
+    ref_rows = np.sort(np.random.default_rng(cfg.seed + 2).choice(total, min(total, 20_000), replace=False))
+    ref = torch.as_tensor(data.tuples()[ref_rows], device=device)
+    lp_ref = torch.cat([block_log_prob(sw.flow, ref[i:i + CHUNK], n + m) for i in range(0, len(ref), CHUNK)])
+    c_sa = torch.quantile(lp_ref.double(), q).item()
+    cols["support_log_prob"] = lp_sa.cpu().numpy().astype(np.float32)
+    cols["in_support"] = (cols["support_log_prob"] >= c_sa) & np.isfinite(cols["support_log_prob"])
+    return {"support_world": cfg.support or cfg.world, "support_quantile": q, "support_threshold": c_sa,
+            "in_support": int(cols["in_support"].sum())}
+
+
+def _truth(env_id: str, cols: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The simulator's answer from each restored state (added to ``cols``) and each split's errors."""
+    s, a, s2, r = (cols[k] for k in ("observations", "actions", "next_observations", "rewards"))
+    sim = Simulator(env_id)
+    try:
+        ok, err = check_restoration(sim, s, a, s2, r)
+        t_s2, t_r, t_ok = sim.step(cols["cf_observations"], cols["cf_actions"])
+    finally:
+        sim.close()
+    ok &= t_ok
+    cols.update(restore_error=err, restored=ok, truth_next_observations=t_s2, truth_rewards=t_r)
+    restore = {"tolerance": RESTORE_TOL, "restored": int(ok.sum()), "failed": int((~ok).sum()),
+               "clipped_velocity": int(sim.clipped(s).sum()),
+               "max_error_restored": float(err[ok].max()) if ok.any() else float("nan")}
+    truth = (np.nan_to_num(t_s2), np.nan_to_num(t_r))
+    pred = (cols["cf_next_observations"].astype(np.float64), cols["cf_rewards"].astype(np.float64))
+    errs = {"all": _mae(*pred, cols["cf_observations"], *truth, ok)}
+    if "in_support" in cols:
+        inside = cols["in_support"]
+        errs["in_support"] = _mae(*pred, cols["cf_observations"], *truth, ok & inside)
+        errs["out_of_support"] = _mae(*pred, cols["cf_observations"], *truth, ok & ~inside)
+    return {"restore": restore, "errors": errs}
+
+
+def _write(cfg: CounterfactualConfig, out: Path, env_id: str, names: list[str], cols: dict[str, np.ndarray],
+           summary: dict[str, Any]) -> None:
+    """OUT.h5 (every column, the variables, the summary, provenance) and ``--json``, each atomically."""
+    import h5py
+
+    prov = provenance("counterfactual", asdict(cfg), {"world": cfg.world, "data": cfg.data,
+                                                       **({"support": cfg.support} if cfg.support else {}),
+                                                       **({"policy": cfg.actions} if cfg.actions.endswith(".pt")
+                                                          else {})})
+    with atomic_write(out) as tmp, h5py.File(tmp, "w") as f:
+        for k, v in cols.items():
+            f.create_dataset(k, data=v)
+        f.attrs["env_id"] = env_id
+        f.attrs["variables"] = json.dumps(names)
+        f.attrs["summary"] = json.dumps(summary, default=float)
+        f.attrs["provenance"] = json.dumps(prov, default=str)
+    if cfg.json:
+        with atomic_write(cfg.json) as tmp:
+            tmp.write_text(json.dumps(summary, indent=2, default=float))
+
+
+def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
+    """Answer the query for every selected row; write OUT.h5 (and ``--json``) atomically."""
+    inputs = _check_query(cfg)
     out = check_output_path(cfg.output, inputs)
     if cfg.json:
         check_output_path(cfg.json, inputs)
@@ -222,7 +307,8 @@ def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
     data = load_dataset(cfg.data)
     world, blob = _load_world(cfg.world, data.env_id, data.obs_dim, data.act_dim, "world")
     facts = blob["facts"]
-    env_id = facts["env_id"]
+    env_id = resolve_env(data.env_id or facts["env_id"], cfg.env, cfg.env_module,
+                         cfg.data if data.env_id else f"the world {cfg.world}")
     if cfg.query == "counterfactual" and not isinstance(world, FlowWorld):
         raise MoodError(f"a {world.kind} world cannot answer counterfactual queries (it has no invertible model "
                         "of the tuple to abduct the noise from): pass --query interventional, or a flow world")
@@ -235,110 +321,21 @@ def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
             raise MoodError(f"--truth steps the simulator from (s*, a*): it cannot hold {', '.join(late)} fixed; "
                             "drop --truth or intervene on state and action variables only")
     support_world, support_blob = _support_world(cfg, world, blob, data)
-
-    n, m = data.obs_dim, data.act_dim
     total = len(data)
-    gen = np.random.default_rng(cfg.seed)
     rows = np.arange(total) if cfg.rows is None or cfg.rows >= total else np.sort(
-        gen.choice(total, cfg.rows, replace=False))
-    a_star = choose_actions(cfg.actions, data, rows, facts, cfg.seed)
-    s, a = data.observations[rows].astype(np.float32), data.actions[rows].astype(np.float32)
-    s2, r = data.next_observations[rows].astype(np.float32), data.rewards[rows].astype(np.float32)
-    full_do: dict[int, torch.Tensor | float] = {n + j: torch.as_tensor(a_star[:, j], device=device)
-                                                for j in range(m)}
-    for i, v in do.items():
-        full_do[i] = v  # a --do on an action overrides --actions in that dimension
-    s_star = s.copy()
-    a_star = a_star.copy()
-    for i, v in do.items():
-        if i < n:
-            s_star[:, i] = v
-        elif i < n + m:
-            a_star[:, i - n] = v
-
-    world = world.to(device)
-    T = {k: torch.as_tensor(v, device=device) for k, v in (("s", s), ("a", a), ("s2", s2), ("r", r),
-                                                           ("s_star", s_star), ("a_star", a_star))}
-    with torch.no_grad():
-        if cfg.query == "counterfactual":
-            x = torch.cat([T["s"], T["a"], T["s2"], T["r"][:, None]], dim=1)
-            xs, logps = [], []
-            for i in range(0, len(x), CHUNK):
-                chunk_do = {k: (v[i:i + CHUNK] if isinstance(v, torch.Tensor) else v) for k, v in full_do.items()}
-                x_cf, lp = world.counterfactual_tuple(x[i:i + CHUNK], chunk_do)
-                xs.append(x_cf)
-                logps.append(lp)
-            x_cf, log_p = torch.cat(xs), torch.cat(logps)
-            cf_s, cf_a = x_cf[:, :n], x_cf[:, n:n + m]
-            cf_s2, cf_r = x_cf[:, n + m:2 * n + m], x_cf[:, -1]
-        else:
-            cf_s, cf_a = T["s_star"], T["a_star"]
-            cf_s2, cf_r, log_p = _batched(world.interventional, cf_s, cf_a)  # a flow's log p of its answer
-    cols = {"row_index": rows.astype(np.int64), "observations": s, "actions": a, "next_observations": s2,
-            "rewards": r, "do_observations": s_star, "do_actions": a_star}
-    cols.update({k: v.detach().cpu().numpy().astype(np.float32) for k, v in (
-        ("cf_observations", cf_s), ("cf_actions", cf_a), ("cf_next_observations", cf_s2), ("cf_rewards", cf_r),
-        ("cf_log_prob", log_p))})
+        np.random.default_rng(cfg.seed).choice(total, cfg.rows, replace=False))
+    cols, full_do = _intervention(cfg, data, facts, do, rows)
+    cols.update(_answer(cfg, world.to(device), cols, full_do, data.obs_dim, data.act_dim, device))
     summary: dict[str, Any] = {"env_id": env_id, "world": cfg.world, "world_kind": world.kind,
                                "query": cfg.query, "actions": cfg.actions,
                                "do": {names[i]: v for i, v in do.items()}, "rows": len(rows),
                                "logp_threshold": blob.get("logp_threshold")}
-    lp = cols["cf_log_prob"]
-    c = blob.get("logp_threshold")
+    c, lp = blob.get("logp_threshold"), cols["cf_log_prob"]
     if c is not None and np.isfinite(lp).any():
         summary["answer_below_c"] = int((lp < c).sum())
-
-    in_support = None
     if support_world is not None:
-        q = float(support_blob.get("logp_quantile") or 0.01)
-        sw = support_world.to(device)
-        x_sa = torch.cat([T["s_star"], T["a_star"], T["s_star"], torch.zeros_like(T["r"])[:, None]], 1)
-        lp_sa = torch.cat([block_log_prob(sw.flow, x_sa[i:i + CHUNK], n + m) for i in range(0, len(x_sa), CHUNK)])
-        ref_rows = np.sort(np.random.default_rng(cfg.seed + 2).choice(total, min(total, 20_000), replace=False))
-        ref = torch.as_tensor(data.tuples()[ref_rows], device=device)
-        lp_ref = torch.cat([block_log_prob(sw.flow, ref[i:i + CHUNK], n + m) for i in range(0, len(ref), CHUNK)])
-        c_sa = torch.quantile(lp_ref.double(), q).item()
-        cols["support_log_prob"] = lp_sa.cpu().numpy().astype(np.float32)
-        in_support = (cols["support_log_prob"] >= c_sa) & np.isfinite(cols["support_log_prob"])
-        cols["in_support"] = in_support
-        summary.update(support_world=cfg.support or cfg.world, support_quantile=q, support_threshold=c_sa,
-                       in_support=int(in_support.sum()))
-
+        summary.update(_support_split(cfg, support_world, support_blob, data, cols, device))
     if cfg.truth:
-        sim = Simulator(env_id)
-        try:
-            ok, err = check_restoration(sim, s, a, s2, r)
-            t_s2, t_r, t_ok = sim.step(cols["cf_observations"], cols["cf_actions"])
-        finally:
-            sim.close()
-        ok &= t_ok
-        cols.update(restore_error=err, restored=ok, truth_next_observations=t_s2, truth_rewards=t_r)
-        clipped = int(sim.clipped(s).sum())
-        summary["restore"] = {"tolerance": RESTORE_TOL, "restored": int(ok.sum()), "failed": int((~ok).sum()),
-                              "clipped_velocity": clipped,
-                              "max_error_restored": float(err[ok].max()) if ok.any() else float("nan")}
-        t_s2_safe, t_r_safe = np.nan_to_num(t_s2), np.nan_to_num(t_r)
-        pred = (cols["cf_next_observations"].astype(np.float64), cols["cf_rewards"].astype(np.float64))
-        errs = {"all": _mae(*pred, cols["cf_observations"], t_s2_safe, t_r_safe, ok)}
-        if in_support is not None:
-            errs["in_support"] = _mae(*pred, cols["cf_observations"], t_s2_safe, t_r_safe, ok & in_support)
-            errs["out_of_support"] = _mae(*pred, cols["cf_observations"], t_s2_safe, t_r_safe, ok & ~in_support)
-        summary["errors"] = errs
-
-    prov = provenance("counterfactual", asdict(cfg), {"world": cfg.world, "data": cfg.data,
-                                                       **({"support": cfg.support} if cfg.support else {}),
-                                                       **({"policy": cfg.actions} if cfg.actions.endswith(".pt")
-                                                          else {})})
-    import h5py
-
-    with atomic_write(out) as tmp, h5py.File(tmp, "w") as f:
-        for k, v in cols.items():
-            f.create_dataset(k, data=v)
-        f.attrs["env_id"] = env_id
-        f.attrs["variables"] = json.dumps(names)
-        f.attrs["summary"] = json.dumps(summary, default=float)
-        f.attrs["provenance"] = json.dumps(prov, default=str)
-    if cfg.json:
-        with atomic_write(cfg.json) as tmp:
-            tmp.write_text(json.dumps(summary, indent=2, default=float))
+        summary.update(_truth(env_id, cols))
+    _write(cfg, out, env_id, names, cols, summary)
     return CounterfactualResult(out, summary)

@@ -11,20 +11,10 @@ from mood_cli.agents.evaluation import EvalResult, d4rl_score, evaluate_policy
 from mood_cli.agents.policy import GaussianPolicy, UniformPolicy
 from mood_cli.core.artifacts import atomic_write, load_checkpoint
 from mood_cli.core.errors import MoodError
-from mood_cli.envs.real import RealEnv, env_facts
+from mood_cli.envs.real import RealEnv, env_facts, resolve_env
+from mood_cli.stages.configs import EvaluateConfig
 
 __all__ = ["EvaluateConfig", "EvaluateResult", "run_evaluate"]
-
-
-@dataclass
-class EvaluateConfig:
-    policy: str | None = None
-    env: str | None = None
-    episodes: int = 20
-    seed: int = 0
-    random: bool = False
-    stochastic: bool = False
-    json: str | None = None
 
 
 @dataclass
@@ -44,12 +34,13 @@ def run_evaluate(cfg: EvaluateConfig) -> EvaluateResult:
     if cfg.random:
         if not cfg.env:
             raise MoodError("--random needs --env ENV")
-        env_id = cfg.env
+        env_id = resolve_env(None, cfg.env, cfg.env_module)
         facts = env_facts(env_id)
         policy = UniformPolicy(torch.tensor(facts["action_low"]), torch.tensor(facts["action_high"]), cfg.seed)
     else:
         blob = load_checkpoint(cfg.policy, "policy")
-        env_id = cfg.env or blob["env_id"]
+        env_id = resolve_env(None, cfg.env, cfg.env_module) if cfg.env or cfg.env_module else resolve_env(
+            blob["env_id"], None)
         facts = env_facts(env_id)
         pc = blob["policy_config"]
         if (pc["obs_dim"], pc["act_dim"]) != (facts["obs_dim"], facts["act_dim"]):

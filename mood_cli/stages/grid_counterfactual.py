@@ -17,7 +17,7 @@ drawn beside the same world's interventional error ``e(c, m*)`` (its prediction 
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,25 +29,18 @@ from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.grid import GRID_ID, MOVE_ACTIONS, MOVES, SIZE, next_cell, observation
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.flow import FlowWorld
+from mood_cli.stages.configs import GridCounterfactualConfig
 from mood_cli.stages.grid_errors import (
     ModelErrors,
-    _heatmaps,
     cell_errors,
     grid_pairs,
+    heatmaps,
     next_cell_error,
     seen_unseen_means,
 )
 
 __all__ = ["GridCounterfactualConfig", "GridCounterfactualResult", "counterfactual_cell_errors",
            "run_grid_counterfactual"]
-
-
-@dataclass
-class GridCounterfactualConfig:
-    world: str = field(metadata={"help": "A flow world fitted on the grid (`mood fit-mapper --flow`)."})
-    data: str = field(metadata={"help": "The grid's exhaustive data set (`mood collect --exhaustive`)."})
-    output: str = field(metadata={"help": "Output folder."})
-    label: str = field(default="CNF", metadata={"help": "The world's label in the table and figure."})
 
 
 @dataclass
@@ -114,5 +107,5 @@ def run_grid_counterfactual(cfg: GridCounterfactualConfig) -> GridCounterfactual
     with atomic_write(paths[0]) as tmp:
         tmp.write_text(md.getvalue())
     write_csv(paths[1], rows)
-    _heatmaps(models, paths[2])
+    heatmaps(models, paths[2])
     return GridCounterfactualResult(models, md.getvalue(), *paths)

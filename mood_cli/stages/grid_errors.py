@@ -39,23 +39,14 @@ from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.grid import GRID_ID, MOVES, OBSTACLES, SIZE, free_cells, move_of, state_index
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.base import WorldModel
+from mood_cli.stages.configs import GridErrorsConfig, parse_world_spec
 
 __all__ = [
     "UNSEEN_BELOW", "GridErrorsConfig", "GridErrorsResult", "ModelErrors", "parse_world_spec",
-    "next_cell_error", "grid_pairs", "cell_errors", "seen_unseen_means", "grid_errors", "run_grid_errors",
+    "next_cell_error", "grid_pairs", "cell_errors", "seen_unseen_means", "grid_errors", "heatmaps", "run_grid_errors",
 ]
 
 UNSEEN_BELOW = 45  # the paper's test states: s < 45 (rows 0-2); the training states are s >= 45
-
-
-@dataclass
-class GridErrorsConfig:
-    """``worlds``: (label, world checkpoint) pairs; the ratio column divides by ``baseline``'s errors."""
-
-    worlds: list[tuple[str, str]]
-    data: str
-    output: str
-    baseline: str | None = None  # a label of ``worlds``; default: the last one
 
 
 @dataclass
@@ -81,16 +72,6 @@ class GridErrorsResult:
     pairs_csv_path: Path
     plot_path: Path
     rows: list[dict] = field(default_factory=list)
-
-
-def parse_world_spec(spec: str) -> tuple[str, str]:
-    """``LABEL=PATH`` -> (label, path); a bare ``PATH`` is labelled with its file stem."""
-    label, sep, path = spec.partition("=")
-    if not sep:
-        return Path(spec).stem, spec
-    if not label or not path:
-        raise MoodError(f"--world '{spec}' must be LABEL=PATH (e.g. CNF=runs/grid/world.pt) or a bare PATH")
-    return label, path
 
 
 def next_cell_error(predicted: np.ndarray, true: np.ndarray) -> np.ndarray:
@@ -217,11 +198,11 @@ def run_grid_errors(cfg: GridErrorsConfig) -> GridErrorsResult:
             for c, mv, t in zip(cells.tolist(), moves.tolist(), truth.tolist(), strict=True):
                 w.writerow([m.label, c, c // SIZE, c % SIZE, MOVES[mv], int(c >= UNSEEN_BELOW), t,
                             f"{m.errors[c, mv]:.6g}", f"{m.errors_rowcol[c, mv]:.6g}"])
-    _heatmaps(models, paths[3])
+    heatmaps(models, paths[3])
     return GridErrorsResult(models, baseline, md.getvalue(), paths[0], paths[1], paths[2], paths[3], rows)
 
 
-def _heatmaps(models: list[ModelErrors], path: Path) -> None:
+def heatmaps(models: list[ModelErrors], path: Path) -> None:
     """One row of 4 heatmaps (left, down, right, up) per model on a shared log colour scale."""
     import matplotlib
 
