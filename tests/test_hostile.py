@@ -144,8 +144,8 @@ def test_other_hostile_arguments(ip_data, ip_world, tmp_path):
         check(["fit-flow", str(ip_data), "--graph", str(IP_GRAPH), "--device", "cuda", "-o", str(pt)], "CUDA", pt)
     check(["fit-flow", str(ip_data), "--no-graph", "--graph", str(IP_GRAPH), "-o", str(pt)], "not both", pt)
     check(["train-policy", "--world", str(ip_world), "--algo", "sarsa", "-o", str(pt)], "unknown --algo", pt)
-    check(["train-policy", "--world", str(ip_world), "--algo", "reinforce", "--ood-terminal", "-o", str(pt)],
-          "are PPO's", pt)
+    check(["train-policy", "--env", "InvertedPendulum-v5", "--algo", "ppo", "--ood-terminal", "-o", str(pt)],
+          "world model", pt)
     check(["evaluate", "--random"], "--env", None)
 
 

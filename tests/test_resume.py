@@ -134,11 +134,11 @@ def test_resume_file_from_before_an_option_existed_still_matches(tmp_path):
     from mood_cli.stages.train_policy import TrainPolicyConfig
 
     cfg = asdict(TrainPolicyConfig(str(tmp_path / "p.pt"), env="InvertedPendulum-v5", algo="ppo"))
-    old_key = {k: str(v) for k, v in cfg.items() if k not in ("quiet", "resume", "device", "ood_bootstrap")}
+    old_key = {k: str(v) for k, v in cfg.items() if k not in ("quiet", "resume", "device", "ood_cut")}
     torch.save({"format": "mood", "kind": "resume", "key": old_key, "done": 7}, tmp_path / RESUME_FILE)
     assert load_resume(tmp_path, cfg)["done"] == 7
     with pytest.raises(MoodError, match="other options"):  # setting the new option is a different run
-        load_resume(tmp_path, {**cfg, "ood_bootstrap": False})
+        load_resume(tmp_path, {**cfg, "ood_cut": "bootstrap"})
 
 
 def test_same_seed_same_data_and_metrics(tmp_path):

@@ -106,6 +106,11 @@ def fit_flow(
     graph: Annotated[Path | None, typer.Option(help="Causal graph YAML (graphs/*.yaml).")] = None,
     no_graph: Annotated[bool, typer.Option("--no-graph", help="Fit a plain MAF without the causal mask "
                                                                "(the MOOD-RL baseline).")] = False,
+    target: Annotated[str, typer.Option(help="What the flow models of the next state: delta (s' - s, sheared "
+                                             "inside the flow; log p unchanged) or next (s').")] = "delta",
+    order: Annotated[str | None, typer.Option(help="With --no-graph: complete (the complete time-ordered DAG, "
+                                                   "default) or alternating (unmasked, layers alternate the "
+                                                   "variable order; an ablation).")] = None,
     epochs: Annotated[int, typer.Option(help="Passes over the data (paper: 2000).")] = 2000,
     transforms: Annotated[int, typer.Option(help="Autoregressive transforms (paper: 5).")] = 5,
     hidden: Annotated[str, typer.Option(help="Conditioner layer sizes (paper: 64,64,64).")] = "64,64,64",
@@ -129,7 +134,7 @@ def fit_flow(
         return run_fit_flow(FitFlowConfig(str(data), str(output), str(graph) if graph else None, epochs,
                                           transforms, _hidden(hidden), "elu", lr, weight_decay, batch_size,
                                           noise, holdout, seed, device, quiet, checkpoint_every=checkpoint_every,
-                                          resume=resume))
+                                          resume=resume, target=target, order=order))
     res = guarded(go)
     console.print(f"wrote {res.output}: log-likelihood per tuple train {res.train_loglik:.3f}, held-out "
                   f"{res.holdout_loglik:.3f}; inverse passes per layer {res.passes}")
@@ -152,6 +157,8 @@ def fit_mapper(
     mopo_arch: Annotated[str, typer.Option(help="MOPO ensemble: published (7 x 4x200 swish, 5 elites) or paper "
                                                 "(1 x 4x512 ELU).")] = "published",
     mopo_penalty: Annotated[float, typer.Option(help="MOPO reward penalty lambda.")] = 1.0,
+    target: Annotated[str | None, typer.Option(help="--kind mlp: regress delta (s' - s, default) or next (s' "
+                                                    "itself, the paper's MLP).")] = None,
     checkpoint_every: CheckpointEvery = 50,
     seed: Seed = 0,
     device: Device = "cpu",
@@ -163,7 +170,7 @@ def fit_mapper(
     res = guarded(lambda: run_fit_mapper(FitMapperConfig(
         str(data), str(output), str(flow) if flow else None, kind, str(test) if test else None, epochs,
         _hidden(hidden), "leaky_relu", lr, weight_decay, batch_size, logp_quantile, mopo_arch, mopo_penalty,
-        seed=seed, device=device, quiet=quiet, checkpoint_every=checkpoint_every, resume=resume)))
+        seed=seed, device=device, quiet=quiet, checkpoint_every=checkpoint_every, resume=resume, target=target)))
     for line in format_errors(res.errors):
         console.print(line)
     c = "none (no truncation)" if res.logp_threshold is None else f"{res.logp_threshold:.3f}"
@@ -190,19 +197,32 @@ def train_policy(
     alpha: Annotated[float | None, typer.Option(help="OptiDICE's divergence weight (default 0.1).")] = None,
     setting: Annotated[str | None, typer.Option(help="A label recorded in config.yaml for `mood report --grid`, "
                                                      "e.g. ppo-low, online-ppo, optidice-low.")] = None,
+    ood_cut: Annotated[str | None, typer.Option(help="In a model, a step with log p < c: terminal (default, the "
+                                                     "paper: ends the episode, no reward, no bootstrap) or "
+                                                     "bootstrap (keeps its reward; PPO bootstraps).")] = None,
+    ood_score: Annotated[str | None, typer.Option(help="Score compared with c: tuple (default: log p(s, a, s', r)) "
+                                                       "or transition (log p(s', r | s, a)).")] = None,
     ood_bootstrap: Annotated[bool | None, typer.Option(
-        "--ood-bootstrap/--ood-terminal", help="PPO in a model: at an OOD truncation (log p < c) bootstrap from "
-        "the value of the rejected next state (default), or end the return there as a termination does.")] = None,
+        "--ood-bootstrap/--ood-terminal", help="Deprecated: --ood-cut bootstrap / --ood-cut terminal.")] = None,
     device: Device = "cpu",
     quiet: Quiet = False,
     resume: Resume = False,
 ) -> None:
     """Train a policy inside a world model, online in the real env, or with OptiDICE from the data."""
     from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
-    res = guarded(lambda: run_train_policy(TrainPolicyConfig(
-        str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
-        batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume,
-        setting, ood_bootstrap)))
+
+    def go() -> Any:
+        cut = ood_cut
+        if ood_bootstrap is not None:
+            alias = "bootstrap" if ood_bootstrap else "terminal"
+            if cut is not None and cut != alias:
+                raise MoodError(f"--ood-{alias} (deprecated) contradicts --ood-cut {cut}: give --ood-cut alone")
+            cut = alias
+        return run_train_policy(TrainPolicyConfig(
+            str(output), str(world) if world else None, env, str(data) if data else None, algo, episodes, seed, lr,
+            batch_episodes, eval_every, eval_episodes, logp_threshold, max_steps, alpha, device, quiet, resume,
+            setting, ood_cut=cut, ood_score=ood_score))
+    res = guarded(go)
     console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:z.1f} "
                   f"+- {res.final_real_se:z.1f} (best {res.best_real_return:z.1f})")
 
@@ -251,6 +271,29 @@ def report(
     typer.echo(res.table_markdown)
     per_run = f", {res.runs_path} (one row per run)" if res.runs_path else ""
     typer.echo(f"wrote {res.table_path}, {res.csv_path}{per_run} and {res.plot_path}")
+
+
+@app.command("eval-model")
+def eval_model(
+    worlds: Annotated[list[str], typer.Argument(help="World checkpoints of `mood fit-mapper` (any kind), as PATH "
+                                                    "or LABEL=PATH.")],
+    data: Annotated[Path, typer.Option(help="The worlds' training split.")],
+    other: Annotated[Path, typer.Option(help="The other split (out of distribution for the worlds).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("eval-model"),
+    horizons: Annotated[str, typer.Option(help="Open-loop horizons H, comma-separated.")] = "1,5,10,25,50",
+    starts: Annotated[int, typer.Option(help="Start rows K per split and horizon.")] = 500,
+    rows: Annotated[int, typer.Option(help="Rows for the one-step MAE.")] = 20_000,
+    seed: Seed = 0,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write the results as JSON.")] = None,
+    device: Device = "cpu",
+) -> None:
+    """One-step and open-loop H-step errors of world models on the training split and another split."""
+    from mood_cli.stages.eval_model import EvalModelConfig, run_eval_model
+    res = guarded(lambda: run_eval_model(EvalModelConfig(
+        worlds=list(worlds), data=str(data), other=str(other), output=str(output), horizons=_hidden(horizons),
+        starts=starts, rows=rows, seed=seed, json=str(json_out) if json_out else None, device=device)))
+    typer.echo(res.table_markdown)
+    typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
 
 
 @app.command("grid-errors")

@@ -4,10 +4,14 @@ r"""Causal normalizing flows over transition tuples ``x = (s, a, s', r)``.
 standardised tuples ``z = (x - mu) / sigma``. With a causal graph, every layer uses the
 graph's adjacency ``A`` (``A[i, j]``: ``x_j`` is a parent of ``x_i``), so the whole flow's
 Jacobian :math:`\partial u_i / \partial x_j` is zero unless there is a directed path
-``j -> i`` in the DAG, and the inverse needs one pass per topological generation. Without
-a graph (MOOD-RL) the layers alternate the natural and the reversed variable order.
+``j -> i`` in the DAG, and the inverse needs one pass per topological generation. MOOD-RL
+masks it with the complete time-ordered DAG (:mod:`mood_cli.graphs.complete`); with no
+adjacency at all the layers alternate the natural and the reversed variable order (an ablation).
 
-The density is reported in data space,
+``target="delta"`` shears the next state inside the flow, :math:`y = (s, a, s' - s, r)`, before
+standardising, :math:`z = (y - \mu) / \sigma`: a unit Jacobian, so the density is unchanged and
+every method still takes and returns data-space tuples ``x``; the perturbed tuple ``(s, a, s, 0)``
+is ``(s, a, 0, 0)`` inside. The density is reported in data space,
 :math:`\log p_x(x) = \log p_z(z) - \sum_i \log \sigma_i`.
 
 Example:
@@ -31,7 +35,9 @@ from zuko.flows.autoregressive import MaskedAutoregressiveTransform
 
 from mood_cli.models.layers import ACTIVATIONS
 
-__all__ = ["TupleFlow"]
+__all__ = ["TupleFlow", "TARGETS"]
+
+TARGETS = ("next", "delta")  # what the flow models of the next state: s' itself, or d = s' - s
 
 _LOG_SLOPE = abs(math.log(1e-3))  # zuko MonotonicAffineTransform's default minimum slope
 Made = list[tuple[Tensor, Tensor, nn.Module | None]]  # one layer's MADE: (W * mask, b, activation) per linear
@@ -42,10 +48,17 @@ class TupleFlow(nn.Module):
 
     def __init__(self, features: int, adjacency: Tensor | None = None, transforms: int = 5,
                  hidden: Sequence[int] = (64, 64, 64), activation: str = "elu",
-                 mean: Tensor | None = None, std: Tensor | None = None) -> None:
+                 mean: Tensor | None = None, std: Tensor | None = None, target: str = "next",
+                 obs_dim: int | None = None) -> None:
         super().__init__()
+        if target not in TARGETS:
+            raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+        if target == "delta" and (obs_dim is None or 2 * obs_dim >= features):
+            raise ValueError("target='delta' needs obs_dim with 2 * obs_dim < features")
         self.config = {"features": features, "transforms": transforms, "hidden": list(hidden),
-                       "activation": activation, "causal": adjacency is not None}
+                       "activation": activation, "causal": adjacency is not None, "target": target,
+                       "obs_dim": obs_dim}
+        self.target, self.obs_dim = target, obs_dim
         self.register_buffer("mean", torch.zeros(features) if mean is None else mean.float())
         self.register_buffer("std", torch.ones(features) if std is None else std.float())
         if adjacency is not None:
@@ -73,8 +86,26 @@ class TupleFlow(nn.Module):
         """Sequential passes one layer's inverse costs (generations of the DAG, or D)."""
         return int(self.flow.transform.transforms[0].passes)
 
+    def shear(self, x: Tensor) -> Tensor:
+        """Data-space tuple -> the flow's variables: ``(s, a, s' - s, r)`` for ``target="delta"``."""
+        if self.target == "next":
+            return x
+        n = self.obs_dim
+        return torch.cat([x[:, :-n - 1], x[:, -n - 1:-1] - x[:, :n], x[:, -1:]], dim=1)
+
+    def unshear(self, y: Tensor) -> Tensor:
+        """The inverse of :meth:`shear`."""
+        if self.target == "next":
+            return y
+        n = self.obs_dim
+        return torch.cat([y[:, :-n - 1], y[:, -n - 1:-1] + y[:, :n], y[:, -1:]], dim=1)
+
     def standardize(self, x: Tensor) -> Tensor:
-        return (x - self.mean) / self.std
+        """``z = (shear(x) - mu) / sigma``; ``mean``/``std`` are the statistics of ``shear(x)``."""
+        return (self.shear(x) - self.mean) / self.std
+
+    def destandardize(self, z: Tensor) -> Tensor:
+        return self.unshear(z * self.std + self.mean)
 
     def encode(self, x: Tensor) -> Tensor:
         """``u = F(x)``: data to base space (one pass)."""
@@ -142,7 +173,7 @@ class TupleFlow(nn.Module):
         y = u
         for made, t in zip(reversed(self.layer_weights()), reversed(self.flow.transform.transforms), strict=True):
             y, _ = self._solve(made, y, self.affine(made, torch.zeros_like(y)), t.passes)
-        return y * self.std + self.mean
+        return self.destandardize(y)
 
     @staticmethod
     def _solve(made: Made, y: Tensor, params: tuple[Tensor, Tensor], passes: int) -> tuple[Tensor, Tensor]:
@@ -164,19 +195,39 @@ class TupleFlow(nn.Module):
         exact for every variable (each one's parents were already solved), so their log-scales
         give the forward log-determinant, and the data-space log density needs no extra pass.
         """
+        x, parts = self.decode_near_parts(u, trace, passes)
+        return x, parts.sum(-1)
+
+    def decode_near_parts(self, u: Tensor, trace: list[tuple[Tensor, Tensor]],
+                          passes: int) -> tuple[Tensor, Tensor]:
+        """:meth:`decode_near` with the log density split per coordinate, shape (B, D) (see :meth:`log_prob_parts`)."""
         y = u
-        ladj = torch.zeros(u.shape[:-1], device=u.device)
+        ladj = torch.zeros_like(u)
         for made, params in zip(reversed(self.layer_weights()), reversed(trace), strict=True):
             y, log_scale = self._solve(made, y, params, passes)
-            ladj = ladj + log_scale.sum(-1)
-        log_p = self.flow().base.log_prob(u) + ladj - torch.log(self.std).sum()
-        return y * self.std + self.mean, log_p
+            ladj = ladj + log_scale
+        return self.destandardize(y), self._parts(u, ladj)
+
+    def _parts(self, u: Tensor, ladj: Tensor) -> Tensor:
+        return -0.5 * u ** 2 - 0.5 * math.log(2 * math.pi) + ladj - torch.log(self.std)
+
+    def log_prob_parts(self, x: Tensor) -> Tensor:
+        r"""The data-space log density split per coordinate, shape (B, D), summing to :meth:`log_prob`:
+
+        .. math:: c_i = \log \mathcal N(u_i; 0, 1) + \sum_{\text{layers}} l_i - \log \sigma_i
+
+        For a set of variables closed under parents (``s``, or ``s`` and ``a``, under a time-ordered
+        DAG), the sum of its ``c_i`` is its marginal log density, e.g. :math:`\log p(s, a)`, so
+        :math:`\log p(s', r \mid s, a) = \log p(x) - \log p(s, a)` comes from the same pass.
+        """
+        u, trace = self.encode_trace(x)
+        return self._parts(u, sum(ls for _, ls in trace))
 
     def log_prob_standardized(self, z: Tensor) -> Tensor:
         return self.flow().log_prob(z)
 
     def log_prob(self, x: Tensor) -> Tensor:
-        """Data-space log density, shape (B,)."""
+        """Data-space log density, shape (B,) (the shear has a unit Jacobian)."""
         return self.flow().log_prob(self.standardize(x)) - torch.log(self.std).sum()
 
     def to_checkpoint(self) -> dict[str, Any]:
@@ -186,7 +237,7 @@ class TupleFlow(nn.Module):
 
     @classmethod
     def from_checkpoint(cls, blob: dict[str, Any]) -> TupleFlow:
-        cfg = dict(blob["flow_config"])
+        cfg = dict(blob["flow_config"])  # written before the target existed: it modelled s' itself
         cfg.pop("causal", None)
         flow = cls(adjacency=blob.get("adjacency"), **cfg)
         flow.load_state_dict(blob["flow_state"])

@@ -5,11 +5,17 @@ Gaussian noise ``eps ~ N(0, noise^2)`` (default 0.05): near-deterministic dynami
 otherwise make the density degenerate (the likelihood runs away and the inverse
 becomes useless; docs/design.md has the measurement). Adam's weight decay is the paper's weight
 regularisation. Each epoch logs the clean train and held-out log-likelihood per tuple.
+
+Without ``--graph`` (MOOD-RL) the flow is masked by the complete time-ordered DAG
+(:func:`mood_cli.graphs.complete.complete_graph`), so it differs from MOOD-CRL only by the causal
+graph's missing edges; ``order="alternating"`` is the unmasked ablation (layers alternating the
+natural and reversed variable order). ``target`` is what the flow models of the next state:
+``delta`` (``d = s' - s``, sheared inside the flow) or ``next`` (``s'``).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
@@ -20,13 +26,16 @@ from mood_cli.core.fitting import batched, fit, resolve_device
 from mood_cli.core.resume import clear_resume, load_resume, save_resume
 from mood_cli.core.runs import RunDir, progress, run_dir_for
 from mood_cli.data.datasets import load_dataset
+from mood_cli.graphs.complete import complete_graph
 from mood_cli.graphs.format import load_graph
-from mood_cli.models.flows import TupleFlow
+from mood_cli.models.flows import TARGETS, TupleFlow
 from mood_cli.models.layers import standardization
 
-__all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES"]
+__all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES", "ORDERS", "DEFAULT_TARGET"]
 
 QUANTILES = (0.001, 0.01, 0.05, 0.1)
+ORDERS = ("complete", "alternating")  # the no-graph flow: the complete DAG's mask, or no mask (ablation)
+DEFAULT_TARGET = "delta"  # docs/design.md has the measurement behind it
 
 
 @dataclass
@@ -49,6 +58,12 @@ class FitFlowConfig:
     eval_rows: int = 4096
     checkpoint_every: int = 50
     resume: bool = False
+    target: str = field(default=DEFAULT_TARGET, metadata={
+        "help": "What the flow models of the next state: delta (s' - s, sheared inside the flow; log p is "
+                "unchanged) or next (s' itself)."})
+    order: str | None = field(default=None, metadata={
+        "help": "Without a graph: complete (the complete time-ordered DAG, default: MOOD-RL) or alternating "
+                "(no mask, layers alternate the variable order; an ablation)."})
 
 
 @dataclass
@@ -65,6 +80,11 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
         raise MoodError("--epochs and --batch-size must be at least 1")
     if not 0 <= cfg.holdout < 1:
         raise MoodError(f"--holdout must be in [0, 1), got {cfg.holdout}")
+    if cfg.target not in TARGETS:
+        raise MoodError(f"unknown --target '{cfg.target}': choose one of {', '.join(TARGETS)}")
+    if cfg.order is not None and (cfg.graph is not None or cfg.order not in ORDERS):
+        raise MoodError(f"--order '{cfg.order}' is for --no-graph flows and one of {', '.join(ORDERS)}: "
+                        "drop it with --graph")
     out = check_output_path(cfg.output, [cfg.data])
     device = resolve_device(cfg.device)
     data = load_dataset(cfg.data)
@@ -82,9 +102,18 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     hold, train = x[perm[:n_hold]], x[perm[n_hold:]]
     if len(train) < 2:
         raise MoodError(f"{cfg.data} has too few transitions ({len(x)}) to fit a flow")
-    mean, std = standardization(train)
-    adjacency = graph.adjacency() if graph is not None else None
-    flow = TupleFlow(x.shape[1], adjacency, cfg.transforms, cfg.hidden, cfg.activation, mean, std).to(device)
+    if graph is not None:
+        adjacency = graph.adjacency()
+    elif (cfg.order or "complete") == "complete":
+        n, m = data.obs_dim, data.act_dim
+        adjacency = complete_graph([f"s{i}" for i in range(n)], [f"a{j}" for j in range(m)]).adjacency()
+    else:
+        adjacency = None
+    flow = TupleFlow(x.shape[1], adjacency, cfg.transforms, cfg.hidden, cfg.activation, target=cfg.target,
+                     obs_dim=data.obs_dim).to(device)
+    mean, std = standardization(flow.shear(train))
+    flow.mean.copy_(mean)
+    flow.std.copy_(std)
     z_train = flow.standardize(train)
     ev_train, ev_hold = train[:cfg.eval_rows], hold[:cfg.eval_rows]
     state = load_resume(run_dir_for(out), asdict(cfg)) if cfg.resume else None
@@ -126,6 +155,7 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     blob = {
         **flow.to_checkpoint(),
         "graph": graph.to_dict() if graph is not None else None,
+        "order": None if graph is not None else (cfg.order or "complete"),
         "env_id": data.env_id,
         "obs_dim": data.obs_dim,
         "act_dim": data.act_dim,

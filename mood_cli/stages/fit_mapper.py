@@ -7,7 +7,10 @@ With ``U = F(x)`` and ``U~ = F(x~)`` computed once over the data (paper Algorith
 G minimises the L1 loss :math:`\| U - G(\tilde U) \|_1` over the coordinates it predicts
 (those of ``s'`` and ``r`` for a causal flow, all of them otherwise). The world
 checkpoint holds the flow, G, the env's termination rule and time limit, the data's
-episode start states and the default log-likelihood threshold ``c``.
+episode start states and the default log-likelihood threshold ``c`` for each OOD score: the
+``logp_quantile`` quantile of the training tuples' :math:`\log p(x)` (``tuple``) and of their
+:math:`\log p(s', r \mid s, a)` (``transition``), and the 1% quantile of each factor of the
+log density (log p(s), log p(a | s), log p(s', r | s, a)) that ``train-policy`` splits its cuts by.
 """
 
 from __future__ import annotations
@@ -28,11 +31,14 @@ from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.real import env_facts
 from mood_cli.models.flows import TupleFlow
 from mood_cli.models.worlds.base import WorldModel, usable
-from mood_cli.models.worlds.flow import FlowWorld, Mapper, perturbed
-from mood_cli.models.worlds.mlp import MLPWorld, mlp_targets
+from mood_cli.models.worlds.flow import FACTORS, FlowWorld, Mapper, factor_sums, perturbed
+from mood_cli.models.worlds.mlp import MLP_TARGETS, MLPWorld, mlp_targets
 from mood_cli.models.worlds.mopo import ARCHITECTURES, MopoWorld, fit_ensemble
 
-__all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors"]
+__all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors",
+           "FACTOR_QUANTILE"]
+
+FACTOR_QUANTILE = 0.01  # each factor's own threshold, for the split of the cuts in train-policy's metrics
 
 
 @dataclass
@@ -57,6 +63,9 @@ class FitMapperConfig:
     seed: int = 0
     device: str = "cpu"
     quiet: bool = False
+    target: str | None = field(default=None, metadata={
+        "help": "--kind mlp: what the MLP regresses of the next state, delta (s' - s, default) or next "
+                "(s' itself, the paper's MLP)."})
 
 
 @dataclass
@@ -123,6 +132,9 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
         raise MoodError("--epochs and --batch-size must be at least 1")
     if (cfg.kind == "flow") != (cfg.flow is not None):
         raise MoodError("--kind flow needs --flow FLOW.pt from `mood fit-flow`; --kind mlp and mopo take none")
+    if cfg.target is not None and (cfg.kind != "mlp" or cfg.target not in MLP_TARGETS):
+        raise MoodError(f"--target {cfg.target} is for --kind mlp, one of {', '.join(MLP_TARGETS)}: a flow world "
+                        "takes its target from `mood fit-flow --target`, and MOPO predicts s' - s")
     out = check_output_path(cfg.output, [p for p in (cfg.data, cfg.flow) if p])
     device = resolve_device(cfg.device)
     data = load_dataset(cfg.data)
@@ -203,20 +215,30 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
         threshold = float(quantiles[key])
     else:
         threshold = torch.quantile(batched(flow.log_prob, x)[:1_000_000].double(), cfg.logp_quantile).item()
-    extra = {"logp_threshold": threshold, "logp_quantile": cfg.logp_quantile, "logp_quantiles": quantiles,
-             "graph": blob.get("graph")}
-    return FlowWorld(facts, flow, mapper), extra
+    world = FlowWorld(facts, flow, mapper)
+    extra = {"logp_threshold": threshold, "logp_thresholds": {"tuple": threshold}, "logp_quantile": cfg.logp_quantile,
+             "logp_quantiles": quantiles, "graph": blob.get("graph"), "order": blob.get("order")}
+    if world.separable:  # the factors of log p exist: calibrate the transition score and each factor's cut
+        factors = batched(lambda rows: factor_sums(flow.log_prob_parts(rows), n, m), x)[:1_000_000].double()
+        extra["logp_thresholds"]["transition"] = torch.quantile(factors[:, 2], cfg.logp_quantile).item()
+        extra["factor_thresholds"] = dict(zip(FACTORS, torch.quantile(factors, FACTOR_QUANTILE, dim=0).tolist(),
+                                              strict=True))
+        run.log("thresholds c: " + ", ".join(f"{k} {v:.3f}" for k, v in extra["logp_thresholds"].items()))
+    return world, extra
 
 
 def build_mlp_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
                     open_run: Callable[[str], tuple[RunDir, dict | None]]) -> tuple[WorldModel, dict[str, Any]]:
-    """The MLP baseline: L1 on standardised (s' - s, r)."""
+    """The MLP baseline: L1 on standardised (s' - s, r) (``delta``) or (s', r) (``next``)."""
     facts = world_facts(data, None)
     s, a, s2, r = _tensors(data, device)
-    inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r)
-    world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.io_statistics(inputs, targets)).to(device)
+    target = cfg.target or "delta"
+    inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r, target)
+    world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.io_statistics(inputs, targets),
+                     target=target).to(device)
     y = (targets - world.out_mean) / world.out_std
-    run, state = open_run(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
+    what = "(s' - s, r)" if target == "delta" else "(s', r)"
+    run, state = open_run(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts {what}")
 
     def loss_fn(rows: torch.Tensor) -> torch.Tensor:
         return (world.standardized_output(s[rows], a[rows]) - y[rows]).abs().sum(1).mean()

@@ -16,6 +16,13 @@ each model is scored on what it says the next state is. The re-derived number wo
 ``--states 45:225``), unseen ``s < 45`` (the top three rows); each mean is over that set's
 (state, action) pairs. Obstacle cells have no pairs (NaN in the arrays).
 
+``unseen_revealable`` is the mean over the unseen pairs whose answer the training data can reveal
+(:func:`revealable_pairs`): the true move succeeds (the next cell differs from the cell) and the target
+cell is shown to be free by the seen split, i.e. it is a state or a next state of some seen pair. A
+move from rows 0-2 into row 2 or 3 can be revealable (up-moves from row 3 show which row-2 cells are
+free); a move into rows 0-1 never is, because no seen transition reaches them, so no model can know
+whether that cell is an obstacle.
+
 Example:
     >>> truth = np.array([[0.0, 1.0, 1.0]], np.float32)
     >>> next_cell_error(truth, truth).tolist(), next_cell_error(truth + 0.5, truth).tolist()
@@ -43,6 +50,7 @@ from mood_cli.models.worlds.base import WorldModel
 __all__ = [
     "UNSEEN_BELOW", "GridErrorsConfig", "GridErrorsResult", "ModelErrors", "parse_world_spec",
     "next_cell_error", "grid_pairs", "cell_errors", "seen_unseen_means", "grid_errors", "run_grid_errors",
+    "revealable_pairs",
 ]
 
 UNSEEN_BELOW = 45  # the paper's test states: s < 45 (rows 0-2); the training states are s >= 45
@@ -69,6 +77,7 @@ class ModelErrors:
     seen: float
     unseen: float
     nonfinite: int
+    unseen_revealable: float = float("nan")
 
 
 @dataclass
@@ -155,13 +164,27 @@ def seen_unseen_means(errors: np.ndarray, unseen_below: int = UNSEEN_BELOW) -> t
     return float(np.nanmean(errors[unseen_below:])), float(np.nanmean(errors[:unseen_below]))
 
 
+def revealable_pairs(data: TransitionData, unseen_below: int = UNSEEN_BELOW) -> np.ndarray:
+    """(225, 4) bool ``[cell, move]``: unseen pairs whose move succeeds into a cell the seen split shows free."""
+    cells, moves = grid_pairs(data)
+    nxt = state_index(data.next_observations)
+    seen = cells >= unseen_below
+    shown_free = set(cells[seen].tolist()) | set(nxt[seen].tolist())
+    out = np.zeros((SIZE * SIZE, len(MOVES)), dtype=bool)
+    ok = ~seen & (nxt != cells) & np.isin(nxt, sorted(shown_free))
+    out[cells[ok], moves[ok]] = True
+    return out
+
+
 def grid_errors(worlds: Sequence[tuple[str, WorldModel]], data: TransitionData) -> list[ModelErrors]:
-    """Every world's per-pair errors and seen / unseen means on an exhaustive grid data set (no I/O)."""
+    """Every world's per-pair errors and seen / unseen / unseen-revealable means on an exhaustive grid data set."""
+    reveal = revealable_pairs(data)
     models = []
     for label, world in worlds:
         err, err_rc = cell_errors(world, data)
         seen, unseen = seen_unseen_means(err)
-        models.append(ModelErrors(label, world.kind, err, err_rc, seen, unseen, int(np.isinf(err).sum())))
+        rev = float(err[reveal].mean()) if reveal.any() else float("nan")
+        models.append(ModelErrors(label, world.kind, err, err_rc, seen, unseen, int(np.isinf(err).sum()), rev))
     return models
 
 
@@ -192,17 +215,22 @@ def run_grid_errors(cfg: GridErrorsConfig) -> GridErrorsResult:
     cells, moves = grid_pairs(data, cfg.data)
     models = grid_errors([(label, _load_world(label, path)) for label, path in cfg.worlds], data)
     base = next(m for m in models if m.label == baseline)
+    reveal = revealable_pairs(data)
     rows = [{"model": m.label, "kind": m.kind, "seen": m.seen, "unseen": m.unseen,
+             "unseen_revealable": m.unseen_revealable,
              "unseen_ratio": m.unseen / base.unseen if base.unseen > 0 else float("nan"),
+             "unseen_revealable_ratio": m.unseen_revealable / base.unseen_revealable
+             if base.unseen_revealable > 0 else float("nan"),
              "seen_ratio": m.seen / base.seen if base.seen > 0 else float("nan"),
              "nonfinite": m.nonfinite} for m in models]
     md = io.StringIO()
     md.write(f"L1 error of the predicted next cell, mean over (state, action) pairs; ratio = unseen error / "
              f"{baseline}'s unseen error\n\n")
-    md.write("| model | kind | mean error seen (s >= 45) | mean error unseen (s < 45) | ratio |\n"
-             "|---|---|---|---|---|\n")
+    md.write(f"| model | kind | mean error seen (s >= 45) | mean error unseen (s < 45) | ratio | unseen revealable "
+             f"({int(reveal.sum())} pairs) | ratio |\n|---|---|---|---|---|---|---|\n")
     for r in rows:
-        md.write(f"| {r['model']} | {r['kind']} | {r['seen']:.4g} | {r['unseen']:.4g} | {r['unseen_ratio']:.3g} |\n")
+        md.write(f"| {r['model']} | {r['kind']} | {r['seen']:.4g} | {r['unseen']:.4g} | {r['unseen_ratio']:.3g} | "
+                 f"{r['unseen_revealable']:.4g} | {r['unseen_revealable_ratio']:.3g} |\n")
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / name for name in ("grid_errors.md", "grid_errors.csv", "grid_errors_pairs.csv",
                                      "grid_errors.png")]
@@ -212,10 +240,11 @@ def run_grid_errors(cfg: GridErrorsConfig) -> GridErrorsResult:
     truth = state_index(data.next_observations)
     with atomic_write(paths[2]) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["model", "cell", "row", "col", "move", "seen", "true_next_cell", "error", "error_rowcol"])
+        w.writerow(["model", "cell", "row", "col", "move", "seen", "revealable", "true_next_cell", "error",
+                    "error_rowcol"])
         for m in models:
             for c, mv, t in zip(cells.tolist(), moves.tolist(), truth.tolist(), strict=True):
-                w.writerow([m.label, c, c // SIZE, c % SIZE, MOVES[mv], int(c >= UNSEEN_BELOW), t,
+                w.writerow([m.label, c, c // SIZE, c % SIZE, MOVES[mv], int(c >= UNSEEN_BELOW), int(reveal[c, mv]), t,
                             f"{m.errors[c, mv]:.6g}", f"{m.errors_rowcol[c, mv]:.6g}"])
     _heatmaps(models, paths[3])
     return GridErrorsResult(models, baseline, md.getvalue(), paths[0], paths[1], paths[2], paths[3], rows)

@@ -4,14 +4,16 @@ from the data alone (OptiDICE).
 Every ``eval_every`` episodes the policy is run in the real env, for evaluation only,
 and a row goes to ``metrics.csv``: episodes, real return and its standard error, and,
 for the rollout algorithms, the mean model return, episode length, OOD-truncation rate and
-termination rate over the training episodes since the last row. For OptiDICE one
+termination rate over the training episodes since the last row; in a flow world, the cut steps
+per episode whose factor fell below its own 1% quantile (``cut_state``: log p(s); ``cut_action``:
+log p(a | s); ``cut_transition``: log p(s', r | s, a); a cut can count under several). For OptiDICE one
 "episode" is ``steps_per_episode`` gradient steps (default 10), so its curve shares the
 x-axis. The policy checkpoint holds everything the policy needs to act.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +32,8 @@ from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts
 from mood_cli.envs.rollouts import EpisodeBatch
 from mood_cli.models.worlds import world_from_checkpoint
-from mood_cli.models.worlds.model_env import ModelEnv
+from mood_cli.models.worlds.flow import FACTORS
+from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS"]
 
@@ -57,7 +60,13 @@ class TrainPolicyConfig:
     quiet: bool = False
     resume: bool = False
     setting: str | None = None
-    ood_bootstrap: bool | None = None  # PPO: bootstrap at an OOD truncation (None: PPO's default, True)
+    ood_cut: str | None = field(default=None, metadata={
+        "help": "In a model, a step with log p < c: terminal (default, the paper: the episode ends there, no "
+                "reward for the rejected step, no bootstrap) or bootstrap (the step keeps its reward and the "
+                "episode is truncated, PPO bootstrapping from the rejected state)."})
+    ood_score: str | None = field(default=None, metadata={
+        "help": "The score compared with c: tuple (default, the paper: log p(s, a, s', r)) or transition "
+                "(log p(s', r | s, a)); c is the world's threshold for that score unless --logp-threshold."})
 
 
 @dataclass
@@ -76,7 +85,7 @@ def method_label(world_blob: dict | None, algo: str) -> str:
     if world_blob is None:
         return "Online"
     if world_blob["world_kind"] == "flow":
-        return "MOOD-CRL" if world_blob.get("adjacency") is not None else "MOOD-RL"
+        return "MOOD-CRL" if world_blob.get("graph") is not None else "MOOD-RL"
     return world_blob["world_kind"].upper()
 
 
@@ -89,9 +98,13 @@ def _check(cfg: TrainPolicyConfig) -> None:
     elif (cfg.world is None) == (cfg.env is None) or cfg.data:
         raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
                         "--data is for --algo optidice")
-    if cfg.ood_bootstrap is not None and cfg.algo != "ppo":
-        raise MoodError("--ood-bootstrap/--ood-terminal are PPO's: REINFORCE's Monte-Carlo return never bootstraps "
-                        "and OptiDICE has no model; drop the flag or use --algo ppo")
+    if (cfg.ood_cut is not None or cfg.ood_score is not None) and cfg.world is None:
+        raise MoodError("--ood-cut and --ood-score apply to training in a world model (--world): drop them for "
+                        "Online and OptiDICE")
+    if cfg.ood_cut is not None and cfg.ood_cut not in OOD_CUTS:
+        raise MoodError(f"unknown --ood-cut '{cfg.ood_cut}': choose one of {', '.join(OOD_CUTS)}")
+    if cfg.ood_score is not None and cfg.ood_score not in OOD_SCORES:
+        raise MoodError(f"unknown --ood-score '{cfg.ood_score}': choose one of {', '.join(OOD_SCORES)}")
     if cfg.episodes < 1 or cfg.eval_every < 1 or cfg.eval_episodes < 1 or (cfg.batch_episodes or 1) < 1:
         raise MoodError("--episodes, --eval-every, --eval-episodes and --batch-episodes must be at least 1")
 
@@ -100,8 +113,9 @@ class Evaluator:
     """Real-env evaluation every ``eval_every`` episodes, written as one metrics row each."""
 
     def __init__(self, cfg: TrainPolicyConfig, env_id: str, run: RunDir, policy: GaussianPolicy,
-                 device: torch.device) -> None:
+                 device: torch.device, model_env: ModelEnv | None = None) -> None:
         self.cfg, self.run, self.policy, self.device = cfg, run, policy, device
+        self.model_env = model_env
         self.env = RealEnv(env_id, cfg.eval_episodes)
         self.window: list[EpisodeBatch] = []
         self.history: list[tuple[int, float, float]] = []
@@ -121,8 +135,13 @@ class Evaluator:
                 "model_return": sum(float(b.returns.sum()) for b in w) / n_ep if n_ep else nan,
                 "model_length": sum(float(b.lengths.sum()) for b in w) / n_ep if n_ep else nan,
                 "truncation_rate": sum(float(b.ood.any(0).sum()) for b in w) / n_ep if n_ep else nan,
-                "termination_rate": sum(float(b.terminated.any(0).sum()) for b in w) / n_ep if n_ep else nan,
+                "termination_rate": sum(float((b.terminated & ~b.ood).any(0).sum()) for b in w) / n_ep
+                if n_ep else nan,
             })
+            env = self.model_env
+            if env is not None and env.factor_thresholds is not None:
+                row.update({f"cut_{f}": env.cut_counts[f] / n_ep if n_ep else nan for f in FACTORS})
+                env.cut_counts = dict.fromkeys(env.cut_counts, 0)
         row.update(extra or {})
         self.run.metric(row)
         self.history.append((done, ev.mean, ev.se))
@@ -138,9 +157,9 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     blob = load_checkpoint(cfg.world, "world") if cfg.world else None
-    overrides = {"lr": cfg.lr, "batch_episodes": cfg.batch_episodes, "alpha": cfg.alpha,
-                 "ood_bootstrap": cfg.ood_bootstrap}
+    overrides = {"lr": cfg.lr, "batch_episodes": cfg.batch_episodes, "alpha": cfg.alpha}
     threshold = None
+    model_env = None
     if cfg.algo == "optidice":
         data = load_dataset(cfg.data)
         if not data.env_id:
@@ -155,9 +174,17 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
         if blob is not None:
             world = world_from_checkpoint(blob)
             env_id = blob["facts"]["env_id"]
-            threshold = cfg.logp_threshold if cfg.logp_threshold is not None else blob.get("logp_threshold")
+            score = cfg.ood_score or "tuple"
+            thresholds = blob.get("logp_thresholds") or {"tuple": blob.get("logp_threshold")}
+            if cfg.ood_score is not None and (blob["world_kind"] != "flow" or score not in thresholds):
+                raise MoodError(f"--ood-score {score} needs a flow world whose density separates into factors "
+                                f"(a masked flow with the pass-through mapper, fitted by this mood); {cfg.world} "
+                                "has none: drop --ood-score or refit the world")
+            threshold = cfg.logp_threshold if cfg.logp_threshold is not None else thresholds.get(score)
             c = float("-inf") if threshold is None else threshold
-            train_env: Any = ModelEnv(world, blob["start_states"], c, cfg.max_steps, device)
+            model_env = ModelEnv(world, blob["start_states"], c, cfg.max_steps, device, cut=cfg.ood_cut or "terminal",
+                                 score=score, factor_thresholds=blob.get("factor_thresholds"))
+            train_env: Any = model_env
         else:
             env_id = cfg.env
             train_env = RealEnv(env_id, 1)
@@ -168,7 +195,7 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     state = load_resume(run_path, asdict(cfg)) if cfg.resume else None
     run = RunDir(run_path, {**asdict(cfg), "method": method, "env_id": env_id, "logp_threshold_used": threshold,
                             "algo_config": asdict(agent.config)}, resume_rows=state["rows"] if state else None)
-    evaluate = Evaluator(cfg, env_id, run, agent.policy, device)
+    evaluate = Evaluator(cfg, env_id, run, agent.policy, device, model_env)
     gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler
     start = 0
     if state is not None:

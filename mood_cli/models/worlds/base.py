@@ -33,6 +33,11 @@ class WorldModel(nn.Module):
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
         raise NotImplementedError
 
+    def predict_factors(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        """(s', r, log_p, factors): ``factors`` (B, 3) are log p(s), log p(a | s) and log p(s', r | s, a)
+        where the model's density separates that way, else None."""
+        return (*self.predict(s, a), None)
+
     def register_io_stats(self, stats: dict[str, Tensor] | None = None) -> None:
         """Buffers standardising the (s, a) inputs and (s' - s, r) targets of a regression world."""
         n, m = self.obs_dim, self.act_dim

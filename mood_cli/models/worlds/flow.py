@@ -7,7 +7,15 @@ MOOD-CRL's prediction (the paper's Sec. III-A, eq. (2)), with ``F`` the flow and
 Because ``s`` and ``a`` have no parents among ``s'`` and ``r``, their base coordinates
 are equal in ``F(s, a, s', r)`` and ``F(s, a, s, 0)``; ``G`` predicts only the ``s'`` and
 ``r`` coordinates and passes ``u_s, u_a`` through, so the inverse conditions on the true
-``s, a``. For a flow without that structure (no graph) ``G`` maps all coordinates.
+``s, a``. MOOD-RL's flow, masked by the complete time-ordered DAG, has the same structure; only
+the unmasked ablation (alternating orders) needs ``G`` to map all coordinates.
+
+With that structure the log density separates into the factors of the time order (Sec. III-C's
+OOD score, split), each a sum of per-coordinate terms of the same inverse pass
+(:meth:`~mood_cli.models.flows.TupleFlow.decode_near_parts`):
+
+.. math:: \log p(x) = \underbrace{\log p(s)}_{\text{state}} + \underbrace{\log p(a \mid s)}_{\text{action}}
+          + \underbrace{\log p(s', r \mid s, a)}_{\text{transition}}
 """
 
 from __future__ import annotations
@@ -22,7 +30,16 @@ from mood_cli.models.flows import TupleFlow
 from mood_cli.models.layers import mlp
 from mood_cli.models.worlds.base import WorldModel
 
-__all__ = ["Mapper", "perturbed", "output_generations", "FlowWorld"]
+__all__ = ["Mapper", "perturbed", "output_generations", "FlowWorld", "FACTORS", "factor_sums"]
+
+FACTORS = ("state", "action", "transition")  # log p(s), log p(a | s), log p(s', r | s, a)
+
+
+def factor_sums(parts: Tensor, obs_dim: int, act_dim: int) -> Tensor:
+    """Per-coordinate log densities (B, D) -> the three factors (B, 3) in the order of ``FACTORS``."""
+    n, m = obs_dim, act_dim
+    return torch.stack([parts[:, :n].sum(1), parts[:, n:n + m].sum(1), parts[:, n + m:].sum(1)], dim=1)
+
 
 class Mapper(nn.Module):
     """``G``: an MLP in base space from ``u~`` (all D coordinates) to the predicted coordinates."""
@@ -77,15 +94,27 @@ class FlowWorld(WorldModel):
         # With pass-through of u_s, u_a, the inverse only solves the generations of the (s', r) block.
         self.passes = output_generations(flow.adjacency, n + m) if flow.adjacency is not None else None
 
-    def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    @property
+    def separable(self) -> bool:
+        """True when ``G`` passes ``u_s, u_a`` through a masked flow: the log density's factors exist."""
         n, m = self.obs_dim, self.act_dim
-        if self.passes is not None and len(self.mapper.config["outputs"]) == self.flow.config["features"] - n - m:
+        return self.passes is not None and len(self.mapper.config["outputs"]) == self.flow.config["features"] - n - m
+
+    def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        return self.predict_factors(s, a)[:3]
+
+    def predict_factors(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        n, m = self.obs_dim, self.act_dim
+        factors = None
+        if self.separable:
             u_tilde, trace = self.flow.encode_trace(perturbed(s, a))
-            x_hat, log_p = self.flow.decode_near(self.mapper(u_tilde), trace, self.passes)
+            x_hat, parts = self.flow.decode_near_parts(self.mapper(u_tilde), trace, self.passes)
+            factors = factor_sums(parts, n, m)
+            log_p = parts.sum(-1)
         else:
             x_hat = self.flow.decode(self.mapper(self.flow.encode(perturbed(s, a))))
             log_p = self.flow.log_prob(x_hat)
-        return x_hat[:, n + m:2 * n + m], x_hat[:, -1], log_p
+        return x_hat[:, n + m:2 * n + m], x_hat[:, -1], log_p, factors
 
     def to_checkpoint(self) -> dict[str, Any]:
         return {"world_kind": self.kind, "facts": self.facts, **self.flow.to_checkpoint(),

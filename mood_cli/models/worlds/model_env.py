@@ -1,4 +1,11 @@
-"""A learned world as a batched environment, so the policy algorithms never know which model they run in.
+r"""A learned world as a batched environment, so the policy algorithms never know which model they run in.
+
+The OOD cut of the paper's Sec. III-C (eq. (8)): a step whose score is below the threshold ``c``
+ends the episode. ``cut="terminal"`` (the paper) makes it a termination with no reward for the
+rejected step and nothing to bootstrap from; ``cut="bootstrap"`` keeps the step's reward and
+next state and marks the episode truncated, so PPO bootstraps from the rejected state. The score
+is the tuple's :math:`\log p(s, a, s', r)` (``score="tuple"``, the paper) or the transition's
+:math:`\log p(s', r \mid s, a)` (``score="transition"``).
 """
 
 from __future__ import annotations
@@ -7,26 +14,40 @@ import torch
 from torch import Tensor
 
 from mood_cli.envs.rollouts import StepResult
+from mood_cli.envs.specs import terminated_by
 from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.models.worlds.flow import FACTORS
 
-__all__ = ["ModelEnv"]
+__all__ = ["ModelEnv", "OOD_CUTS", "OOD_SCORES"]
+
+OOD_CUTS = ("terminal", "bootstrap")
+OOD_SCORES = ("tuple", "transition")
 
 
 class ModelEnv:
     """A learned world as a :class:`~mood_cli.envs.rollouts.BatchEnv`.
 
-    Episodes start from states drawn from the data set's episode starts. A step is
-    truncated (not terminated) when its log-likelihood is below ``threshold`` or when
-    the model returns a non-finite or exploded value (above ``EXPLODED``); such a prediction
-    is replaced by the current state and zero reward so it cannot poison the policy gradient.
+    Episodes start from states drawn from the data set's episode starts. A step is cut as out of
+    distribution when its score is below ``threshold`` or when the model returns a non-finite or
+    exploded value (above ``EXPLODED``); such a prediction is replaced by the current state and zero
+    reward so it cannot poison the policy gradient. ``cut_counts`` counts the cut steps and, of those,
+    the ones whose factor (``state``: log p(s); ``action``: log p(a | s); ``transition``:
+    log p(s', r | s, a)) fell below its own threshold in ``factor_thresholds``.
     """
 
     def __init__(self, world: WorldModel, start_states: Tensor, threshold: float = float("-inf"),
-                 max_steps: int | None = None, device: torch.device | str = "cpu") -> None:
+                 max_steps: int | None = None, device: torch.device | str = "cpu", cut: str = "terminal",
+                 score: str = "tuple", factor_thresholds: dict[str, float] | None = None) -> None:
+        if cut not in OOD_CUTS or score not in OOD_SCORES:
+            raise ValueError(f"cut must be one of {OOD_CUTS} and score one of {OOD_SCORES}")
         self.world = world.to(device).eval()
         self.device = torch.device(device)
         self.starts = start_states.float().to(device)
         self.threshold = float(threshold)
+        self.cut, self.score = cut, score
+        self.factor_thresholds = (torch.tensor([factor_thresholds[f] for f in FACTORS], device=device)
+                                  if factor_thresholds else None)
+        self.cut_counts = dict.fromkeys(("cuts", *FACTORS), 0)
         self.obs_dim, self.act_dim = world.obs_dim, world.act_dim
         self.action_low = torch.tensor(world.facts["action_low"], device=device)
         self.action_high = torch.tensor(world.facts["action_high"], device=device)
@@ -43,11 +64,31 @@ class ModelEnv:
     @torch.no_grad()
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
         s = self.state[idx]
-        nxt, r, done, logp = self.world.step(s, actions.to(self.device))
-        bad = ~usable(nxt, r) | torch.isnan(logp)
+        nxt, r, logp, factors = self.world.predict_factors(s, actions.to(self.device))
+        done = terminated_by(self.world.facts["termination"], nxt)
+        score = logp if self.score == "tuple" else factors[:, 2]
+        bad = ~usable(nxt, r) | torch.isnan(score)
+        ood = bad | (score < self.threshold)
+        self._count(ood, factors)
+        if self.cut == "terminal":  # eq. (8): the rejected step earns nothing and the episode ends there
+            keep = ~ood
+            nxt = torch.where(keep[:, None], nxt, s)
+            r = torch.where(keep, r, torch.zeros_like(r))
+            self.state[idx] = nxt
+            return StepResult(obs=nxt, reward=r, terminated=done | ood, truncated=torch.zeros_like(ood),
+                              ood=ood, log_p=logp)
         nxt = torch.where(bad[:, None], s, nxt)
         r = torch.where(bad, torch.zeros_like(r), r)
-        ood = bad | (logp < self.threshold)
         done = done & ~bad
         self.state[idx] = nxt
         return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood & ~done, ood=ood & ~done, log_p=logp)
+
+    def _count(self, ood: Tensor, factors: Tensor | None) -> None:
+        k = int(ood.sum())
+        if not k:
+            return
+        self.cut_counts["cuts"] += k
+        if factors is not None and self.factor_thresholds is not None:
+            low = (factors[ood] < self.factor_thresholds).sum(0).tolist()
+            for name, v in zip(FACTORS, low, strict=True):
+                self.cut_counts[name] += int(v)

@@ -1,0 +1,231 @@
+r"""``mood eval-model``: how well world models predict, one step and open loop, on the training split and another.
+
+For each world and each split (``data``: the training split; ``other``: the out-of-distribution one):
+
+- the one-step MAE of ``s'`` and ``r`` over the split's rows (:func:`~mood_cli.stages.fit_mapper.one_step_errors`);
+- for each horizon ``H``, the open-loop ``H``-step error: from ``K`` start rows ``t`` drawn (seeded) among
+  those followed by ``H - 1`` more consecutive steps of the same episode (``episode_index``, ``step_index``),
+  the model replays the data's own actions from the data's state,
+
+  .. math:: \hat s_0 = s_t, \qquad (\hat s_{k+1}, \hat r_k) = f(\hat s_k, a_{t+k}), \quad k = 0..H-1,
+
+  and the error is that of the last step against the data,
+  :math:`\mathrm{mean}_i |\hat s_H - s'_{t+H-1}|` and :math:`|\hat r_{H-1} - r_{t+H-1}|` (averaged over the
+  state's dimensions and the starts). Point predictions (``predict_mean``): no sampling, no MOPO penalty.
+  A non-finite or exploded prediction is replaced as a ``ModelEnv`` does (``s' = s``, ``r = 0``) and counted
+  in ``unusable``.
+
+Writes ``results.md``, ``results.csv`` (one row per world, split and horizon) and ``results.png`` (error
+against H, one line per world, one panel per split) into the output folder, with a run folder beside it.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mood_cli.core.artifacts import atomic_write, load_checkpoint, provenance, write_csv
+from mood_cli.core.errors import MoodError
+from mood_cli.core.fitting import resolve_device
+from mood_cli.core.runs import RunDir, run_dir_for
+from mood_cli.data.datasets import TransitionData, load_dataset
+from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.stages.fit_mapper import one_step_errors
+from mood_cli.stages.grid_errors import parse_world_spec
+
+__all__ = ["EvalModelConfig", "EvalModelResult", "consecutive_run", "open_loop_errors", "run_eval_model",
+           "world_label"]
+
+
+@dataclass
+class EvalModelConfig:
+    worlds: list[str] = field(metadata={"help": "World checkpoints (any kind), as PATH or LABEL=PATH."})
+    data: str = field(metadata={"help": "The worlds' training split."})
+    other: str = field(metadata={"help": "The other split (out of distribution for the worlds)."})
+    output: str = field(metadata={"help": "Output folder for results.md, results.csv and results.png."})
+    horizons: tuple[int, ...] = field(default=(1, 5, 10, 25, 50), metadata={"help": "Open-loop horizons H."})
+    starts: int = field(default=500, metadata={"help": "Start rows K per split and horizon (fewer if fewer exist)."})
+    rows: int = field(default=20_000, metadata={"help": "Rows for the one-step MAE (evenly spaced)."})
+    seed: int = field(default=0, metadata={"help": "Seed of the start rows."})
+    json: str | None = field(default=None, metadata={"help": "Also write the results as JSON to this file."})
+    device: str = field(default="cpu", metadata={"help": "cpu, cuda or auto."})
+
+
+@dataclass
+class EvalModelResult:
+    output: Path
+    rows: list[dict[str, Any]]
+    table_markdown: str
+    table_path: Path
+    csv_path: Path
+    plot_path: Path
+
+
+def world_label(blob: dict[str, Any]) -> str:
+    """A world's kind as the tables name it: MOOD-CRL, MOOD-RL, MLP (delta), MLP-next, MOPO."""
+    kind = blob["world_kind"]
+    if kind == "flow":
+        name = "MOOD-CRL" if blob.get("graph") is not None else "MOOD-RL"
+        target = blob["flow_config"].get("target", "next")
+        return f"{name} ({target})"
+    if kind == "mlp":
+        return "MLP-next" if blob["mlp_config"].get("target", "delta") == "next" else "MLP"
+    return kind.upper()
+
+
+def consecutive_run(data: TransitionData) -> np.ndarray:
+    """``run[i]``: how many rows from ``i`` on are consecutive steps of one episode (``run[i] >= 1``)."""
+    ep, st = np.asarray(data.episode_index), np.asarray(data.step_index)
+    nxt = np.zeros(len(ep), dtype=bool)
+    nxt[:-1] = (ep[1:] == ep[:-1]) & (st[1:] == st[:-1] + 1)
+    run = np.ones(len(ep), dtype=np.int64)
+    for i in range(len(ep) - 2, -1, -1):  # one backward sweep; rows are few million at most
+        if nxt[i]:
+            run[i] = run[i + 1] + 1
+    return run
+
+
+@torch.no_grad()
+def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, starts: int, seed: int,
+                     device: torch.device, run: np.ndarray | None = None) -> dict[str, float]:
+    """The open-loop ``horizon``-step error from up to ``starts`` seeded start rows (see the module)."""
+    run = consecutive_run(data) if run is None else run
+    ok = np.flatnonzero(run >= horizon)
+    if len(ok) == 0:
+        return {"starts": 0, "s_mae": float("nan"), "r_mae": float("nan"), "unusable": float("nan")}
+    rng = np.random.default_rng(seed)
+    pick = np.sort(rng.choice(ok, size=min(starts, len(ok)), replace=False))
+    obs = torch.as_tensor(data.observations, device=device)
+    act = torch.as_tensor(data.actions, device=device)
+    s = obs[pick]
+    unusable = torch.zeros(len(pick), dtype=torch.bool, device=device)
+    for k in range(horizon):
+        nxt, r, _ = world.predict_mean(s, act[pick + k])
+        good = usable(nxt, r)
+        unusable |= ~good
+        s = torch.where(good[:, None], nxt, s)
+        r = torch.where(good, r, torch.zeros_like(r))
+    last = pick + horizon - 1
+    s_true = torch.as_tensor(data.next_observations[last], device=device)
+    r_true = torch.as_tensor(data.rewards[last], device=device)
+    return {"starts": len(pick), "s_mae": (s - s_true).abs().mean().item(), "r_mae": (r - r_true).abs().mean().item(),
+            "unusable": unusable.float().mean().item()}
+
+
+def _check_world(label: str, path: str, blob: dict[str, Any], data: TransitionData, source: str) -> None:
+    facts = blob.get("facts") or {}
+    if data.env_id and facts.get("env_id") != data.env_id:
+        raise MoodError(f"world {label}={path} was fitted on {facts.get('env_id')} but {source} was collected on "
+                        f"{data.env_id}: evaluate each world on splits of its own env")
+    if (facts.get("obs_dim"), facts.get("act_dim")) != (data.obs_dim, data.act_dim):
+        raise MoodError(f"world {label}={path} has {facts.get('obs_dim')}/{facts.get('act_dim')} state/action "
+                        f"dimensions but {source} has {data.obs_dim}/{data.act_dim}: pass splits of its env")
+
+
+def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
+    if not cfg.worlds:
+        raise MoodError("give at least one world checkpoint (e.g. mood eval-model world.pt --data low.h5 ...)")
+    if not cfg.horizons or min(cfg.horizons) < 1 or cfg.starts < 1 or cfg.rows < 1:
+        raise MoodError("--horizons, --starts and --rows must be positive integers")
+    specs = [parse_world_spec(w) for w in cfg.worlds]
+    labels = [label for label, _ in specs]
+    if len(set(labels)) != len(labels):
+        raise MoodError(f"world labels {', '.join(labels)} repeat: give each world a distinct LABEL=PATH")
+    out = Path(cfg.output)
+    if out.exists() and not out.is_dir():
+        raise MoodError(f"output {out} is a file: pass a folder with -o")
+    json_path = Path(cfg.json) if cfg.json else None
+    if json_path is not None and json_path.is_dir():
+        raise MoodError(f"--json {json_path} is a folder: pass a file path")
+    device = resolve_device(cfg.device)
+    splits = {"train": load_dataset(cfg.data), "other": load_dataset(cfg.other)}
+    blobs = []
+    for label, path in specs:
+        blob = load_checkpoint(path, "world")
+        for name, d in splits.items():
+            _check_world(label, path, blob, d, cfg.data if name == "train" else cfg.other)
+        blobs.append((label, path, blob))
+    runs = {k: consecutive_run(d) for k, d in splits.items()}
+    longest = max(int(r.max()) for r in runs.values())
+    too_long = [h for h in cfg.horizons if all(int(r.max()) < h for r in runs.values())]
+    if too_long:
+        raise MoodError(f"horizon {too_long[0]} is longer than any run of consecutive steps in {cfg.data} and "
+                        f"{cfg.other} (longest {longest}): lower --horizons, or evaluate on whole episodes "
+                        "(`mood split --episodes A:B` without --max-rows)")
+    run = RunDir(run_dir_for(out), asdict(cfg))
+    rows: list[dict[str, Any]] = []
+    for label, _path, blob in blobs:
+        world = world_from_checkpoint(blob).to(device).eval()
+        kind = world_label(blob)
+        for name, d in splits.items():
+            one = one_step_errors(world, d, cfg.rows, device)
+            rows.append({"world": label, "kind": kind, "split": name, "measure": "one_step", "horizon": 1,
+                         "starts": one["rows"], "s_mae": one["s_next_mae"], "r_mae": one["reward_mae"],
+                         "unusable": 1 - one["finite_fraction"]})
+            for h in cfg.horizons:
+                e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name])
+                rows.append({"world": label, "kind": kind, "split": name, "measure": "open_loop", "horizon": h, **e})
+                run.log(f"{label} {name} H={h}: s' {e['s_mae']:.5g} r {e['r_mae']:.5g} ({e['starts']} starts)")
+    md = _markdown(rows, cfg.horizons)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = out / "results.md", out / "results.csv", out / "results.png"
+    with atomic_write(paths[0]) as tmp:
+        tmp.write_text(md)
+    write_csv(paths[1], rows)
+    _plot(rows, paths[2])
+    prov = provenance("eval-model", asdict(cfg), {"data": cfg.data, "other": cfg.other,
+                                                  **{f"world:{label}": path for label, path in specs}})
+    if json_path is not None:
+        with atomic_write(json_path) as tmp:
+            tmp.write_text(json.dumps({"rows": rows, "provenance": prov}, indent=2, default=str))
+    with atomic_write(out / "provenance.json") as tmp:
+        tmp.write_text(json.dumps(prov, indent=2, default=str))
+    res = EvalModelResult(out, rows, md, *paths)
+    run.finish({"output": str(out), "rows": rows})
+    return res
+
+
+def _markdown(rows: list[dict[str, Any]], horizons: tuple[int, ...]) -> str:
+    md = io.StringIO()
+    md.write("Mean absolute error of s' (per dimension) and r; one-step over the split's rows, H-step open loop "
+             "from the data's state replaying the data's actions\n\n")
+    head = " | ".join(f"H={h} s' / r" for h in horizons)
+    md.write(f"| world | kind | split | one-step s' / r | {head} |\n|---|---|---|---|{'---|' * len(horizons)}\n")
+    keyed = {(r["world"], r["split"], r["measure"], r["horizon"]): r for r in rows}
+    for world, kind, split in dict.fromkeys((r["world"], r["kind"], r["split"]) for r in rows):
+        one = keyed[(world, split, "one_step", 1)]
+        ol = [keyed[(world, split, "open_loop", h)] for h in horizons]
+        cells = [f"{e['s_mae']:.4g} / {e['r_mae']:.4g}" for e in ol]
+        md.write(f"| {world} | {kind} | {split} | {one['s_mae']:.4g} / {one['r_mae']:.4g} | {' | '.join(cells)} |\n")
+    return md.getvalue()
+
+
+def _plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=110, sharey=True)
+    for ax, split in zip(axes, ("train", "other"), strict=True):
+        for world in dict.fromkeys(r["world"] for r in rows):
+            pts = [(r["horizon"], r["s_mae"]) for r in rows
+                   if r["world"] == world and r["split"] == split and r["measure"] == "open_loop"]
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=world)
+        ax.set_title(f"{split} split")
+        ax.set_xlabel("horizon H (steps)")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("open-loop MAE of s' at step H")
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
