@@ -43,9 +43,9 @@ class Wild(FlowWorld):
 
     scale = math.inf
 
-    def predict(self, s, a):
-        nxt, r, logp = super().predict(s, a)
-        return nxt * self.scale, r * self.scale, logp
+    def predict_factors(self, s, a):
+        nxt, r, logp, factors = super().predict_factors(s, a)
+        return nxt * self.scale, r * self.scale, logp, factors
 
 
 def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
@@ -60,8 +60,13 @@ def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
         def to_env(self, raw):
             return raw
 
-    # c = +inf: every first step is out of distribution -> truncated, never terminated
+    # c = +inf: every first step is out of distribution -> terminated with no reward (eq. (8)) ...
     env = ModelEnv(world, starts, threshold=math.inf)
+    b = rollout(env, Still(), 6, seed=0)
+    assert b.lengths.tolist() == [1] * 6 and b.ood[0].all() and b.terminated[0].all() and not b.truncated.any()
+    assert (b.rewards == 0).all()
+    # ... or, with cut="bootstrap", truncated, never terminated
+    env = ModelEnv(world, starts, threshold=math.inf, cut="bootstrap")
     b = rollout(env, Still(), 6, seed=0)
     assert b.lengths.tolist() == [1] * 6 and b.ood[0].all() and b.truncated[0].all() and not b.terminated.any()
     # c = -inf: no truncation by log p; episodes end by termination or the time limit only
