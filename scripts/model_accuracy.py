@@ -1,0 +1,82 @@
+"""The model-accuracy table of docs/model_accuracy.md from the runs of scripts/model_accuracy.sh.
+
+    python scripts/model_accuracy.py runs/accuracy [--split other] [--horizons 1,5,10,25,50]
+
+For every env, direction (low -> medium, medium -> low) and world, the mean and the spread (min-max) over the
+data seeds of the open-loop H-step MAE of s' on the chosen split (``results.csv`` of each ``eval-QUALITY``
+folder), as a Markdown table, followed by the goal check: MOOD-CRL's 25-step error against 0.8x the best of
+MLP, MLP-next and MOPO, and against MOOD-RL.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+__all__ = ["collect_rows", "main"]
+
+DIRECTIONS = {"low": "low -> medium", "medium": "medium -> low"}
+
+
+def collect_rows(root: Path, split: str) -> dict[tuple[str, str, str, int], list[tuple[int, float]]]:
+    """(env, direction, world, H) -> [(seed, s' MAE), ...] from every ``ENV/seedS/eval-Q/results.csv``."""
+    out: dict[tuple[str, str, str, int], list[tuple[int, float]]] = defaultdict(list)
+    for path in sorted(root.glob("*/seed*/eval-*/results.csv")):
+        env, seed, q = path.parts[-4], int(path.parts[-3][4:]), path.parts[-2][5:]
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                if r["split"] == split and r["measure"] == "open_loop":
+                    out[(env, DIRECTIONS.get(q, q), r["world"], int(r["horizon"]))].append((seed, float(r["s_mae"])))
+    return out
+
+
+def _cell(values: list[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.4g}"
+    return f"{statistics.mean(values):.4g} ({min(values):.3g}-{max(values):.3g})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("root", type=Path)
+    ap.add_argument("--split", default="other", choices=("train", "other"))
+    ap.add_argument("--horizons", default="1,5,10,25,50")
+    args = ap.parse_args(argv)
+    horizons = [int(h) for h in args.horizons.split(",")]
+    rows = collect_rows(args.root, args.split)
+    if not rows:
+        print(f"error: no eval-*/results.csv under {args.root}: run scripts/model_accuracy.sh first", file=sys.stderr)
+        return 2
+    groups = sorted({(e, d) for e, d, _, _ in rows})
+    for env, direction in groups:
+        worlds = list(dict.fromkeys(w for e, d, w, _ in rows if (e, d) == (env, direction)))
+        seeds = sorted({s for (e, d, _, _), v in rows.items() if (e, d) == (env, direction) for s, _ in v})
+        print(f"\n{env}, {direction}, {args.split} split, data seeds {', '.join(map(str, seeds))}: open-loop MAE "
+              "of s' at step H, mean (min-max) over seeds\n")
+        print("| world | " + " | ".join(f"H={h}" for h in horizons) + " |")
+        print("|---|" + "---|" * len(horizons))
+        for w in worlds:
+            cells = [_cell([v for _, v in rows.get((env, direction, w, h), [])]) if rows.get((env, direction, w, h))
+                     else "" for h in horizons]
+            print(f"| {w} | " + " | ".join(cells) + " |")
+        if 25 in horizons and (env, direction, "MOOD-CRL", 25) in rows:
+            def mean25(w: str, key: tuple[str, str] = (env, direction)) -> float | None:
+                v = rows.get((*key, w, 25))
+                return statistics.mean(x for _, x in v) if v else None
+            crl = mean25("MOOD-CRL")
+            base = [(w, m) for w in ("MLP", "MLP-next", "MOPO") if (m := mean25(w)) is not None]
+            best = min(base, key=lambda t: t[1]) if base else None
+            rl = mean25("MOOD-RL")
+            if best is not None:
+                print(f"\nH=25: MOOD-CRL {crl:.4g} / best baseline {best[0]} {best[1]:.4g} = {crl / best[1]:.3g} "
+                      f"(goal <= 0.8: {'met' if crl <= 0.8 * best[1] else 'not met'})"
+                      + (f"; MOOD-RL {rl:.4g} ({'below' if crl < rl else 'not below'})" if rl is not None else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
