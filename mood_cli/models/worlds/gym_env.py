@@ -8,7 +8,8 @@ Example:
 
 ``terminated`` is the env's own termination rule applied to the predicted next state;
 ``truncated`` is set when the step's log-likelihood is below the threshold ``c`` (or the
-model returned a non-finite value), or at the time limit. ``info["log_p"]`` holds the
+model returned a non-finite value; ``ModelEnv``'s ``cut="bootstrap"``, so the learner decides what a
+cut means), or at the time limit. ``info["log_p"]`` holds the
 log-likelihood (``inf`` for models without a density). It vectorises with
 ``gymnasium.make_vec("mood/World-v0", num_envs=8, world=...)``.
 """
@@ -42,7 +43,7 @@ class WorldEnv(gym.Env):
         model = world_from_checkpoint(blob)
         c = logp_threshold if logp_threshold is not None else blob.get("logp_threshold")
         self.model_env = ModelEnv(model, blob["start_states"], float("-inf") if c is None else c,
-                                  max_episode_steps, device)
+                                  max_episode_steps, device, cut="bootstrap")
         facts = blob["facts"]
         n = int(facts["obs_dim"])
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
