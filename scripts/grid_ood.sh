@@ -7,13 +7,15 @@
 # The data (collect seed 0) are shared by every seed: $ROOT/all.h5, seen.h5, unseen.h5 (ROOT=runs/grid-ood);
 # the seed's models and `mood grid-errors` report go to $ROOT/seedSEED/. A file that exists is not rebuilt.
 # Budgets: the paper's (flow 2000 epochs at batch 64, mapper and MLPs 1000); CNF_TARGET=next fits the flow
-# on s' itself instead of the default s' - s (written to $ROOT/seedSEED-next/).
+# on s' itself instead of the default s' - s (written to $ROOT/seedSEED-next/), FLOW_NOISE=0.01 with
+# another training noise than fit-flow's default 0.05 (to $ROOT/seedSEED-noise0.01/).
 set -euo pipefail
 seed=${1:?usage: grid_ood.sh SEED}
 ROOT=${ROOT:-runs/grid-ood}
 FLOW_EPOCHS=${GRID_FLOW_EPOCHS:-2000}
 MAPPER_EPOCHS=${GRID_MAPPER_EPOCHS:-1000}
 CNF_TARGET=${CNF_TARGET:-delta}
+FLOW_NOISE=${FLOW_NOISE:-0.05}
 MOOD=${MOOD:-.venv/bin/mood}
 export OMP_NUM_THREADS=1
 mood() { nice -n "${NICE:-0}" $MOOD --threads 1 "$@"; }
@@ -23,13 +25,13 @@ build() {  # build FILE CMD...: run CMD unless FILE exists
   echo "[$(date +%H:%M:%S)] $file" >&2
   "$@"
 }
-d=$ROOT/seed$seed$([[ $CNF_TARGET == delta ]] || echo "-$CNF_TARGET")
+d=$ROOT/seed$seed$([[ $CNF_TARGET == delta ]] || echo "-$CNF_TARGET")$([[ $FLOW_NOISE == 0.05 ]] || echo "-noise$FLOW_NOISE")
 mkdir -p "$d"
 build "$ROOT/all.h5" mood collect --env mood/Grid15x15-v0 --exhaustive --seed 0 -q -o "$ROOT/all.h5"
 build "$ROOT/seen.h5" mood split "$ROOT/all.h5" --states 45:225 -o "$ROOT/seen.h5"
 build "$ROOT/unseen.h5" mood split "$ROOT/all.h5" --states 0:45 -o "$ROOT/unseen.h5"
 build "$d/flow.pt" mood fit-flow "$ROOT/seen.h5" --graph graphs/grid.yaml --target "$CNF_TARGET" \
-  --epochs "$FLOW_EPOCHS" --batch-size 64 --seed "$seed" --resume -q -o "$d/flow.pt"
+  --noise "$FLOW_NOISE" --epochs "$FLOW_EPOCHS" --batch-size 64 --seed "$seed" --resume -q -o "$d/flow.pt"
 build "$d/cnf.pt" mood fit-mapper "$ROOT/seen.h5" --flow "$d/flow.pt" --epochs "$MAPPER_EPOCHS" \
   --test "$ROOT/unseen.h5" --seed "$seed" --resume -q -o "$d/cnf.pt"
 build "$d/mlp.pt" mood fit-mapper "$ROOT/seen.h5" --kind mlp --epochs "$MAPPER_EPOCHS" --test "$ROOT/unseen.h5" \
