@@ -1,11 +1,14 @@
 """The model-accuracy table of docs/model_accuracy.md from the runs of scripts/model_accuracy.sh.
 
     python scripts/model_accuracy.py runs/accuracy [--split other] [--horizons 1,5,10,25,50]
+    python scripts/model_accuracy.py DATA.h5 --factors WORLD.pt...
 
 For every env, direction (low -> medium, medium -> low) and world, the mean and the spread (min-max) over the
 data seeds of the open-loop H-step MAE of s' on the chosen split (``results.csv`` of each ``eval-QUALITY``
 folder), as a Markdown table, followed by the goal check: MOOD-CRL's 25-step error against 0.8x the best of
-MLP, MLP-next and MOPO, and against MOOD-RL.
+MLP, MLP-next and MOPO, and against MOOD-RL. ``--factors`` prints, for flow worlds, the share of a data set's
+tuples that would be cut (log p < c, for the tuple and the transition score) and the share whose factor
+(log p(s), log p(a | s), log p(s', r | s, a)) is below its own 1% training quantile.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-__all__ = ["collect_rows", "main"]
+__all__ = ["collect_rows", "factor_shares", "main"]
 
 DIRECTIONS = {"low": "low -> medium", "medium": "medium -> low"}
 
@@ -34,6 +37,28 @@ def collect_rows(root: Path, split: str) -> dict[tuple[str, str, str, int], list
     return out
 
 
+def factor_shares(data: str, world: str) -> dict[str, float]:
+    """Shares of ``data``'s tuples below the flow world's thresholds (see the module)."""
+    import torch
+
+    from mood_cli.core.artifacts import load_checkpoint
+    from mood_cli.core.fitting import batched
+    from mood_cli.data.datasets import load_dataset
+    from mood_cli.models.worlds import world_from_checkpoint
+    from mood_cli.models.worlds.flow import FACTORS, factor_sums
+
+    blob = load_checkpoint(world, "world")
+    w = world_from_checkpoint(blob).eval()
+    x = torch.as_tensor(load_dataset(data).tuples())
+    with torch.no_grad():
+        f = batched(lambda rows: factor_sums(w.flow.log_prob_parts(rows), w.obs_dim, w.act_dim), x)
+    c, q = blob["logp_thresholds"], blob["factor_thresholds"]
+    out = {"tuple_cut": (f.sum(1) < c["tuple"]).float().mean().item(),
+           "transition_cut": (f[:, 2] < c["transition"]).float().mean().item()}
+    out.update({f"{k}_below_q01": (f[:, i] < q[k]).float().mean().item() for i, k in enumerate(FACTORS)})
+    return out
+
+
 def _cell(values: list[float]) -> str:
     if len(values) == 1:
         return f"{values[0]:.4g}"
@@ -45,7 +70,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("root", type=Path)
     ap.add_argument("--split", default="other", choices=("train", "other"))
     ap.add_argument("--horizons", default="1,5,10,25,50")
+    ap.add_argument("--factors", nargs="+", help="flow world checkpoints; ROOT is then a data set")
     args = ap.parse_args(argv)
+    if args.factors:
+        data, *worlds = [str(args.root), *args.factors]
+        for w in worlds:
+            print(w, " ".join(f"{k} {v:.3f}" for k, v in factor_shares(data, w).items()))
+        return 0
     horizons = [int(h) for h in args.horizons.split(",")]
     rows = collect_rows(args.root, args.split)
     if not rows:
