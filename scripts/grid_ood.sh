@@ -17,14 +17,7 @@ MAPPER_EPOCHS=${GRID_MAPPER_EPOCHS:-1000}
 CNF_TARGET=${CNF_TARGET:-delta}
 FLOW_NOISE=${FLOW_NOISE:-0.05}
 MOOD=${MOOD:-.venv/bin/mood}
-export OMP_NUM_THREADS=1
-mood() { nice -n "${NICE:-0}" $MOOD --threads 1 "$@"; }
-build() {  # build FILE CMD...: run CMD unless FILE exists
-  local file=$1; shift
-  if [[ -e $file ]]; then return; fi
-  echo "[$(date +%H:%M:%S)] $file" >&2
-  "$@"
-}
+source "$(dirname "$0")/build_lib.sh"
 d=$ROOT/seed$seed$([[ $CNF_TARGET == delta ]] || echo "-$CNF_TARGET")$([[ $FLOW_NOISE == 0.05 ]] || echo "-noise$FLOW_NOISE")
 mkdir -p "$d"
 build "$ROOT/all.h5" mood collect --env mood/Grid15x15-v0 --exhaustive --seed 0 -q -o "$ROOT/all.h5"

@@ -31,16 +31,9 @@ MAPPER_EPOCHS=${MAPPER_EPOCHS:-50}
 MAX_ROWS=${MAX_ROWS:-100000}
 FLOW_TARGETS=${FLOW_TARGETS:-delta}
 MOOD=${MOOD:-.venv/bin/mood}
-export OMP_NUM_THREADS=1
 d=$ROOT/$env_name/seed$seed
 mkdir -p "$d/models"
-mood() { nice -n "${NICE:-0}" $MOOD --threads 1 "$@"; }
-build() {  # build FILE CMD...: run CMD unless FILE exists
-  local file=$1; shift
-  if [[ -e $file ]]; then return; fi
-  echo "[$(date +%H:%M:%S)] $file" >&2
-  "$@"
-}
+source "$(dirname "$0")/build_lib.sh"
 
 build "$d/data.h5" mood collect --env "$env_name-v5" --episodes 3000 --seed "$seed" -q -o "$d/data.h5"
 for q in low medium; do

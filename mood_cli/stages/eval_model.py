@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import io
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,29 +33,15 @@ import torch
 from mood_cli.core.artifacts import atomic_write, load_checkpoint, provenance, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
-from mood_cli.core.runs import RunDir, run_dir_for
+from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.stages.configs import EvalModelConfig, parse_world_spec
 from mood_cli.stages.fit_mapper import one_step_errors
-from mood_cli.stages.grid_errors import parse_world_spec
 
 __all__ = ["EvalModelConfig", "EvalModelResult", "consecutive_run", "open_loop_errors", "run_eval_model",
            "world_label"]
-
-
-@dataclass
-class EvalModelConfig:
-    worlds: list[str] = field(metadata={"help": "World checkpoints (any kind), as PATH or LABEL=PATH."})
-    data: str = field(metadata={"help": "The worlds' training split."})
-    other: str = field(metadata={"help": "The other split (out of distribution for the worlds)."})
-    output: str = field(metadata={"help": "Output folder for results.md, results.csv and results.png."})
-    horizons: tuple[int, ...] = field(default=(1, 5, 10, 25, 50), metadata={"help": "Open-loop horizons H."})
-    starts: int = field(default=500, metadata={"help": "Start rows K per split and horizon (fewer if fewer exist)."})
-    rows: int = field(default=20_000, metadata={"help": "Rows for the one-step MAE (evenly spaced)."})
-    seed: int = field(default=0, metadata={"help": "Seed of the start rows."})
-    json: str | None = field(default=None, metadata={"help": "Also write the results as JSON to this file."})
-    device: str = field(default="cpu", metadata={"help": "cpu, cuda or auto."})
 
 
 @dataclass
@@ -159,20 +145,9 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
         raise MoodError(f"horizon {too_long[0]} is longer than any run of consecutive steps in {cfg.data} and "
                         f"{cfg.other} (longest {longest}): lower --horizons, or evaluate on whole episodes "
                         "(`mood split --episodes A:B` without --max-rows)")
-    run = RunDir(run_dir_for(out), asdict(cfg))
-    rows: list[dict[str, Any]] = []
-    for label, _path, blob in blobs:
-        world = world_from_checkpoint(blob).to(device).eval()
-        kind = world_label(blob)
-        for name, d in splits.items():
-            one = one_step_errors(world, d, cfg.rows, device)
-            rows.append({"world": label, "kind": kind, "split": name, "measure": "one_step", "horizon": 1,
-                         "starts": one["rows"], "s_mae": one["s_next_mae"], "r_mae": one["reward_mae"],
-                         "unusable": 1 - one["finite_fraction"]})
-            for h in cfg.horizons:
-                e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name])
-                rows.append({"world": label, "kind": kind, "split": name, "measure": "open_loop", "horizon": h, **e})
-                run.log(f"{label} {name} H={h}: s' {e['s_mae']:.5g} r {e['r_mae']:.5g} ({e['starts']} starts)")
+    run = StageRun(out, asdict(cfg))
+    run.open()
+    rows = [row for label, _path, blob in blobs for row in _measure(cfg, label, blob, splits, runs, device, run)]
     md = _markdown(rows, cfg.horizons)
     out.mkdir(parents=True, exist_ok=True)
     paths = out / "results.md", out / "results.csv", out / "results.png"
@@ -188,8 +163,26 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
     with atomic_write(out / "provenance.json") as tmp:
         tmp.write_text(json.dumps(prov, indent=2, default=str))
     res = EvalModelResult(out, rows, md, *paths)
-    run.finish({"output": str(out), "rows": rows})
+    run.finish(res)
     return res
+
+
+def _measure(cfg: EvalModelConfig, label: str, blob: dict[str, Any], splits: dict[str, TransitionData],
+             runs: dict[str, np.ndarray], device: torch.device, run: StageRun) -> list[dict[str, Any]]:
+    """One world's rows: the one-step MAE and the open-loop error at each horizon, per split."""
+    world = world_from_checkpoint(blob).to(device).eval()
+    kind = world_label(blob)
+    rows: list[dict[str, Any]] = []
+    for name, d in splits.items():
+        one = one_step_errors(world, d, cfg.rows, device)
+        rows.append({"world": label, "kind": kind, "split": name, "measure": "one_step", "horizon": 1,
+                     "starts": one["rows"], "s_mae": one["s_next_mae"], "r_mae": one["reward_mae"],
+                     "unusable": 1 - one["finite_fraction"]})
+        for h in cfg.horizons:
+            e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name])
+            rows.append({"world": label, "kind": kind, "split": name, "measure": "open_loop", "horizon": h, **e})
+            run.log(f"{label} {name} H={h}: s' {e['s_mae']:.5g} r {e['r_mae']:.5g} ({e['starts']} starts)")
+    return rows
 
 
 def _markdown(rows: list[dict[str, Any]], horizons: tuple[int, ...]) -> str:

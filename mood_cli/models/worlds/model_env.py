@@ -5,7 +5,9 @@ ends the episode. ``cut="terminal"`` (the paper) makes it a termination with no 
 rejected step and nothing to bootstrap from; ``cut="bootstrap"`` keeps the step's reward and
 next state and marks the episode truncated, so PPO bootstraps from the rejected state. The score
 is the tuple's :math:`\log p(s, a, s', r)` (``score="tuple"``, the paper) or the transition's
-:math:`\log p(s', r \mid s, a)` (``score="transition"``).
+:math:`\log p(s', r \mid s, a)` (``score="transition"``). A step that the termination rule ends (the env's,
+or the one learned from the data: :meth:`~mood_cli.models.worlds.base.WorldModel.terminated`) is a
+termination, never a cut.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ import torch
 from torch import Tensor
 
 from mood_cli.envs.rollouts import StepResult
-from mood_cli.envs.specs import terminated_by
 from mood_cli.models.worlds.base import WorldModel, usable
 from mood_cli.models.worlds.flow import FACTORS
 
@@ -65,10 +66,10 @@ class ModelEnv:
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
         s = self.state[idx]
         nxt, r, logp, factors = self.world.predict_factors(s, actions.to(self.device))
-        done = terminated_by(self.world.facts["termination"], nxt)
         score = logp if self.score == "tuple" else factors[:, 2]
         bad = ~usable(nxt, r) | torch.isnan(score)
-        ood = bad | (score < self.threshold)
+        done = self.world.terminated(nxt) & ~bad  # the env's rule or the learned one; a termination is not a cut
+        ood = (bad | (score < self.threshold)) & ~done
         self._count(ood, factors)
         if self.cut == "terminal":  # eq. (8): the rejected step earns nothing and the episode ends there
             keep = ~ood
@@ -79,9 +80,8 @@ class ModelEnv:
                               ood=ood, log_p=logp)
         nxt = torch.where(bad[:, None], s, nxt)
         r = torch.where(bad, torch.zeros_like(r), r)
-        done = done & ~bad
         self.state[idx] = nxt
-        return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood & ~done, ood=ood & ~done, log_p=logp)
+        return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood, ood=ood, log_p=logp)
 
     def _count(self, ood: Tensor, factors: Tensor | None) -> None:
         k = int(ood.sum())
