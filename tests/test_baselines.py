@@ -186,7 +186,9 @@ def _train(tmp_path, name, **kw):
     rows = metric_rows(tmp_path / name / "metrics.csv")
     algo = kw.get("algo", "reinforce")
     model = MODEL if algo != "optidice" else []
-    assert list(rows[0]) == ["wall_s", "episodes", "real_return", "real_return_se", *model, *STATS[algo]]
+    world = load_checkpoint(kw["world"], "world") if "world" in kw else {}
+    cuts = [f"cut_{f}" for f in ("state", "action", "transition")] if world.get("factor_thresholds") else []
+    assert list(rows[0]) == ["wall_s", "episodes", "real_return", "real_return_se", *model, *cuts, *STATS[algo]]
     assert [int(r["episodes"]) for r in rows] == [0, 2, 4]
     assert all(v == "nan" for k, v in rows[0].items() if k in model + STATS[algo])  # before any update
     for r in rows[1:]:
