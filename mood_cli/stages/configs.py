@@ -282,7 +282,7 @@ class EvalModelConfig:
     other: str = field(metadata={"help": "The other split (out of distribution for the worlds).", "path": True})
     worlds: list[str] = field(default_factory=list, metadata={
         "help": "World checkpoints of `mood fit-mapper` (any kind), as PATH or LABEL=PATH.", "argument": True,
-        "path": True})
+        "metavar": "WORLD"})
     output: str = field(default="eval-model", metadata={
         **OUTPUT, "help": "Output folder for results.md, results.csv and results.png."})
     horizons: tuple[int, ...] = field(default=(1, 5, 10, 25, 50), metadata={
