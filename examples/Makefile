@@ -5,7 +5,7 @@
 #
 #   make -f examples/Makefile -j2            # MOOD-CRL on InvertedPendulum, reinforce-low, seed 0, paper budgets
 #   make -f examples/Makefile ENV=Hopper SETTING=ppo-medium METHOD=MLP SEED=1 PRESET=fast -j2
-#   make -f examples/Makefile grid-ood       # the grid OOD experiment (CNF against MLP)
+#   make -f examples/Makefile grid-ood       # the grid OOD experiment (CNF against MLP and MLP-next)
 #
 # The files go where the workflow puts them (ROOT/ENV/..., ROOT = runs/PRESET), so the two share finished
 # stages and `mood report --grid ROOT` reads either. The budgets are the preset's in workflow/config.yaml
@@ -85,25 +85,16 @@ $(POLICY:.pt=.eval.json): $(POLICY)
 	$(MOOD) evaluate $< --episodes $(EVALUATE_EPISODES) --json $@
 
 # --- the grid OOD experiment (docs/grid_experiment.md) ------------------------------------------------------
-# Every (free cell, move) pair of the 15x15 grid; CNF and MLP worlds fit on the states s >= 45 and scored on
-# all of them. One seed (0), the paper's budgets on either preset: about 5 minutes on one thread.
+# Every (free cell, move) pair of the 15x15 grid; CNF (s' - s), MLP and MLP-next worlds fit on the states s >= 45
+# and scored on all of them, by scripts/grid_ood.sh for each of GRID_SEEDS (the seeds of the models; the data
+# are shared): GRID_ROOT/seedSEED/report/grid_errors.csv. The paper's budgets on either preset.
 GRID_ROOT ?= runs/grid-ood
+GRID_SEEDS ?= 0 1 2
 GRID_FLOW_EPOCHS ?= 2000
 GRID_MAPPER_EPOCHS ?= 1000
 
-grid-ood: $(GRID_ROOT)/report/grid_errors.md
+grid-ood: $(foreach s,$(GRID_SEEDS),$(GRID_ROOT)/seed$(s)/report/grid_errors.md)
 
-$(GRID_ROOT)/all.h5:
-	$(MOOD) collect --env mood/Grid15x15-v0 --exhaustive --seed 0 -q -o $@
-$(GRID_ROOT)/seen.h5: $(GRID_ROOT)/all.h5
-	$(MOOD) split $< --states 45:225 -o $@
-$(GRID_ROOT)/unseen.h5: $(GRID_ROOT)/all.h5
-	$(MOOD) split $< --states 0:45 -o $@
-$(GRID_ROOT)/flow.pt: $(GRID_ROOT)/seen.h5
-	$(MOOD) fit-flow $< --graph graphs/grid.yaml --epochs $(GRID_FLOW_EPOCHS) --batch-size 64 --resume -q -o $@
-$(GRID_ROOT)/cnf.pt: $(GRID_ROOT)/seen.h5 $(GRID_ROOT)/flow.pt $(GRID_ROOT)/unseen.h5
-	$(MOOD) fit-mapper $< --flow $(word 2,$^) --epochs $(GRID_MAPPER_EPOCHS) --test $(word 3,$^) --resume -q -o $@
-$(GRID_ROOT)/mlp.pt: $(GRID_ROOT)/seen.h5 $(GRID_ROOT)/unseen.h5
-	$(MOOD) fit-mapper $< --kind mlp --epochs $(GRID_MAPPER_EPOCHS) --test $(word 2,$^) --resume -q -o $@
-$(GRID_ROOT)/report/grid_errors.md: $(GRID_ROOT)/cnf.pt $(GRID_ROOT)/mlp.pt $(GRID_ROOT)/all.h5
-	$(MOOD) grid-errors --world CNF=$(word 1,$^) --world MLP=$(word 2,$^) --data $(word 3,$^) -o $(GRID_ROOT)/report
+$(GRID_ROOT)/seed%/report/grid_errors.md:
+	ROOT=$(GRID_ROOT) GRID_FLOW_EPOCHS=$(GRID_FLOW_EPOCHS) GRID_MAPPER_EPOCHS=$(GRID_MAPPER_EPOCHS) \
+	  MOOD="$(MOOD)" bash scripts/grid_ood.sh $*

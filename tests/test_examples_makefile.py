@@ -63,11 +63,12 @@ def test_an_unknown_preset_env_or_method_stops_with_one_message():
 
 @pytest.mark.slow
 def test_grid_ood_target_runs_the_experiment_and_a_rerun_does_nothing(tmp_path):
-    args = ["grid-ood", f"GRID_ROOT={tmp_path}", "GRID_FLOW_EPOCHS=2", "GRID_MAPPER_EPOCHS=2",
+    args = ["grid-ood", f"GRID_ROOT={tmp_path}", "GRID_SEEDS=0", "GRID_FLOW_EPOCHS=2", "GRID_MAPPER_EPOCHS=2",
             f"MOOD={sys.executable} -m mood_cli --threads 1", f"PYTHON={sys.executable}"]
     first = make(*args)
     assert first.returncode == 0, first.stdout + first.stderr
-    table = (tmp_path / "report" / "grid_errors.md").read_text()
-    assert "| CNF | flow |" in table and "| MLP | mlp |" in table
+    table = (tmp_path / "seed0" / "report" / "grid_errors.md").read_text()
+    assert "| CNF | flow |" in table and "| MLP | mlp |" in table and "| MLP-next | mlp |" in table
+    assert "unseen_revealable" in (tmp_path / "seed0" / "report" / "grid_errors.csv").read_text()
     second = make(*args)
     assert second.returncode == 0 and "Nothing to be done" in second.stdout and "mood_cli" not in second.stdout

@@ -5,6 +5,7 @@ import torch
 from mood_cli.core.artifacts import load_checkpoint
 from mood_cli.envs.rollouts import rollout
 from mood_cli.envs.specs import terminated_by
+from mood_cli.models.termination import TerminationClassifier
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.flow import FlowWorld, perturbed
 from mood_cli.models.worlds.model_env import ModelEnv
@@ -43,9 +44,9 @@ class Wild(FlowWorld):
 
     scale = math.inf
 
-    def predict(self, s, a):
-        nxt, r, logp = super().predict(s, a)
-        return nxt * self.scale, r * self.scale, logp
+    def predict_factors(self, s, a):
+        nxt, r, logp, factors = super().predict_factors(s, a)
+        return nxt * self.scale, r * self.scale, logp, factors
 
 
 def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
@@ -60,8 +61,13 @@ def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
         def to_env(self, raw):
             return raw
 
-    # c = +inf: every first step is out of distribution -> truncated, never terminated
+    # c = +inf: every first step is out of distribution -> terminated with no reward (eq. (8)) ...
     env = ModelEnv(world, starts, threshold=math.inf)
+    b = rollout(env, Still(), 6, seed=0)
+    assert b.lengths.tolist() == [1] * 6 and b.ood[0].all() and b.terminated[0].all() and not b.truncated.any()
+    assert (b.rewards == 0).all()
+    # ... or, with cut="bootstrap", truncated, never terminated
+    env = ModelEnv(world, starts, threshold=math.inf, cut="bootstrap")
     b = rollout(env, Still(), 6, seed=0)
     assert b.lengths.tolist() == [1] * 6 and b.ood[0].all() and b.truncated[0].all() and not b.terminated.any()
     # c = -inf: no truncation by log p; episodes end by termination or the time limit only
@@ -75,6 +81,33 @@ def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
         b = rollout(ModelEnv(wild, starts, threshold=-math.inf), Still(), 4, seed=0)
         assert b.lengths.tolist() == [1] * 4 and b.ood.all() and (b.rewards == 0).all()
         assert (b.next_obs.abs() < 1e6).all()
+
+
+def test_learned_termination_and_the_ood_cut_compose(ip_world):
+    """A step the learned rule ends is a termination with its reward, in either cut mode, never a cut."""
+    blob = load_checkpoint(ip_world, "world")
+    world = world_from_checkpoint(blob)
+    world.facts["termination"] = []  # only the learned rule below decides
+    clf = TerminationClassifier(world.obs_dim)
+    clf.threshold.fill_(-math.inf)  # every next state terminates
+    world.termination_model = clf
+    starts = blob["start_states"]
+    policy = Zero()
+    for cut in ("terminal", "bootstrap"):
+        b = rollout(ModelEnv(world, starts, threshold=math.inf, cut=cut), policy, 6, seed=0)
+        assert b.lengths.tolist() == [1] * 6 and b.terminated[0].all()
+        assert not b.ood.any() and not b.truncated.any() and (b.rewards[0] != 0).any()
+    world.termination_model = None  # without the rule the same steps are cuts
+    b = rollout(ModelEnv(world, starts, threshold=math.inf), policy, 6, seed=0)
+    assert b.ood[0].all() and (b.rewards == 0).all()
+
+
+class Zero:
+    def sample(self, obs, deterministic=False):
+        return torch.zeros(obs.shape[0], 1)
+
+    def to_env(self, raw):
+        return raw
 
 
 def test_fast_inverse_matches_the_full_inverse(ip_world):

@@ -9,6 +9,11 @@ root: null      # the experiment folder; null: runs/<preset>
 archive: null   # where the `archive` rule copies the finished stages' logs; null: results/<preset>
 device: cpu     # cpu or cuda for fit-flow, fit-mapper and train-policy; cuda gives each of their jobs one GPU
 mood: null      # the mood command; null: the one installed beside snakemake's Python, else `mood` on PATH
+# train-policy in a world: a step with log p < c ends the episode as a termination (terminal, the paper's
+# eq. (8)) or is truncated with its reward (bootstrap); c compares with the tuple's log p (tuple) or with
+# log p(s', r | s, a) (transition; passed to the flow worlds, MOOD-CRL and MOOD-RL, only)
+ood_cut: terminal
+ood_score: tuple
 
 # --- the grid's axes -------------------------------------------------------------------------------------------
 envs: [InvertedPendulum, Hopper, Walker2d, HalfCheetah]

@@ -20,6 +20,7 @@ from mood_cli.core.runs import console
 from mood_cli.stages.configs import (
     CollectConfig,
     CounterfactualConfig,
+    EvalModelConfig,
     EvaluateConfig,
     FitFlowConfig,
     FitMapperConfig,
@@ -130,6 +131,15 @@ def report(cfg: ReportConfig) -> None:
     typer.echo(res.table_markdown)
     per_run = f", {res.runs_path} (one row per run)" if res.runs_path else ""
     typer.echo(f"wrote {res.table_path}, {res.csv_path}{per_run} and {res.plot_path}")
+
+
+@config_command(app, "eval-model", EvalModelConfig)
+def eval_model(cfg: EvalModelConfig) -> None:
+    """One-step and open-loop H-step errors of world models on the training split and another split."""
+    from mood_cli.stages.eval_model import run_eval_model
+    res = guarded(lambda: run_eval_model(cfg))
+    typer.echo(res.table_markdown)
+    typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
 
 
 @config_command(app, "grid-errors", GridErrorsConfig)

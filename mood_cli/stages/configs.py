@@ -18,8 +18,8 @@ from mood_cli.core.config import default_of, format_sizes, parse_label_path
 
 __all__ = [
     "CollectConfig", "SplitConfig", "FitFlowConfig", "FitMapperConfig", "TrainPolicyConfig", "EvaluateConfig",
-    "ReportConfig", "GridErrorsConfig", "CounterfactualConfig", "GridCounterfactualConfig", "STAGE_CONFIGS",
-    "agent_field", "parse_world_spec",
+    "ReportConfig", "GridErrorsConfig", "CounterfactualConfig", "GridCounterfactualConfig", "EvalModelConfig",
+    "STAGE_CONFIGS", "agent_field", "parse_world_spec",
 ]
 
 parse_world_spec = parse_label_path  # grid-errors' --world LABEL=PATH
@@ -119,7 +119,13 @@ class FitFlowConfig:
     checkpoint_every: int = field(default=50, metadata={"help": CHECKPOINT_EVERY})
     resume: bool = field(default=False, metadata=RESUME)
     no_graph: bool = field(default=False, metadata={
-        "help": "Fit a plain MAF without the causal mask (the MOOD-RL baseline).", "flags": ("--no-graph",)})
+        "help": "Fit the flow without a causal graph (the MOOD-RL baseline; see --order).", "flags": ("--no-graph",)})
+    target: str = field(default="delta", metadata={  # docs/design.md has the measurement behind the default
+        "help": "What the flow models of the next state: delta (s' - s, sheared inside the flow; log p is "
+                "unchanged) or next (s' itself)."})
+    order: str | None = field(default=None, metadata={
+        "help": "Without a graph: complete (the complete time-ordered DAG, default: MOOD-RL) or alternating "
+                "(no mask, layers alternate the variable order; an ablation)."})
 
 
 @dataclass
@@ -163,6 +169,10 @@ class FitMapperConfig:
         "help": "auto: the built-in or --env-spec rule, else one learned from the data's terminals; "
                 "learn: always learn it (to measure it against a known rule)."})
     termination_epochs: int = field(default=150, metadata={"help": "Epochs of the learned termination classifier."})
+    target: str | None = field(default=None, metadata={
+        "help": "What the MLP regresses of the next state: delta (s' - s, default) or next (s' itself, the "
+                "paper's MLP). A flow world takes its target from `mood fit-flow --target`; MOPO predicts s' - s.",
+        "only": {"kind": ("mlp",)}})
 
 
 @dataclass
@@ -191,10 +201,17 @@ class TrainPolicyConfig:
     resume: bool = field(default=False, metadata=RESUME)
     setting: str | None = field(default=None, metadata={
         "help": "A label recorded in config.yaml for `mood report --grid`, e.g. ppo-low, online-ppo, optidice-low."})
-    ood_bootstrap: bool | None = agent_field(
-        "ood_bootstrap", "PPO in a model: at an OOD truncation (log p < c) bootstrap from the value of the rejected "
-        "next state (--ood-bootstrap), or end the return there as a termination does (--ood-terminal)",
-        flags=("--ood-bootstrap/--ood-terminal",))
+    ood_cut: str | None = field(default=None, metadata={
+        "help": "In a model, a step with log p < c: terminal (default, the paper: the episode ends there, no "
+                "reward for the rejected step, no bootstrap) or bootstrap (the step keeps its reward and the "
+                "episode is truncated, PPO bootstrapping from the rejected state)."})
+    ood_score: str | None = field(default=None, metadata={
+        "help": "The score compared with c: tuple (default, the paper: log p(s, a, s', r)) or transition "
+                "(log p(s', r | s, a)); c is the world's threshold for that score unless --logp-threshold."})
+    ood_bootstrap: bool | None = field(default=None, metadata={
+        "help": "Deprecated, PPO: the same as --ood-cut bootstrap (--ood-bootstrap) or --ood-cut terminal "
+                "(--ood-terminal).", "flags": ("--ood-bootstrap/--ood-terminal",), "sets": "ood_bootstrap",
+        "only": {"algo": ("ppo",)}})
     gamma: float | None = agent_field("gamma")
     hidden: tuple[int, ...] | None = agent_field(
         "hidden", "Layer sizes: the policy's (PPO: and the critic's; OptiDICE: its nu and e networks')")
@@ -305,9 +322,28 @@ class GridCounterfactualConfig:
 
 
 #: Subcommand -> its config (what :mod:`mood_cli.cli.app` builds each command from).
+@dataclass
+class EvalModelConfig:
+    data: str = field(metadata={"help": "The worlds' training split.", "path": True})
+    other: str = field(metadata={"help": "The other split (out of distribution for the worlds).", "path": True})
+    worlds: list[str] = field(default_factory=list, metadata={
+        "help": "World checkpoints of `mood fit-mapper` (any kind), as PATH or LABEL=PATH.", "argument": True,
+        "metavar": "WORLD"})
+    output: str = field(default="eval-model", metadata={
+        **OUTPUT, "help": "Output folder for results.md, results.csv and results.png."})
+    horizons: tuple[int, ...] = field(default=(1, 5, 10, 25, 50), metadata={
+        "help": "Open-loop horizons H, comma-separated.", "parse": "sizes"})
+    starts: int = field(default=500, metadata={"help": "Start rows K per split and horizon (fewer if fewer exist)."})
+    rows: int = field(default=20_000, metadata={"help": "Rows for the one-step MAE (evenly spaced)."})
+    seed: int = field(default=0, metadata={"help": "Seed of the start rows."})
+    json: str | None = field(default=None, metadata={"help": "Also write the results as JSON to this file.",
+                                                     "flags": ("--json",), "path": True})
+    device: str = field(default="auto", metadata={"help": DEVICE_HELP})
+
+
 STAGE_CONFIGS: dict[str, type] = {
     "collect": CollectConfig, "split": SplitConfig, "fit-flow": FitFlowConfig, "fit-mapper": FitMapperConfig,
     "train-policy": TrainPolicyConfig, "evaluate": EvaluateConfig, "report": ReportConfig,
     "grid-errors": GridErrorsConfig, "counterfactual": CounterfactualConfig,
-    "grid-counterfactual": GridCounterfactualConfig,
+    "grid-counterfactual": GridCounterfactualConfig, "eval-model": EvalModelConfig,
 }

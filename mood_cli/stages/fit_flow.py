@@ -5,6 +5,12 @@ Gaussian noise ``eps ~ N(0, noise^2)`` (default 0.05): near-deterministic dynami
 otherwise make the density degenerate (the likelihood runs away and the inverse
 becomes useless; docs/design.md has the measurement). Adam's weight decay is the paper's weight
 regularisation. Each epoch logs the clean train and held-out log-likelihood per tuple.
+
+Without ``--graph`` (MOOD-RL) the flow is masked by the complete time-ordered DAG
+(:func:`mood_cli.graphs.complete.complete_graph`), so it differs from MOOD-CRL only by the causal
+graph's missing edges; ``order="alternating"`` is the unmasked ablation (layers alternating the
+natural and reversed variable order). ``target`` is what the flow models of the next state:
+``delta`` (``d = s' - s``, sheared inside the flow) or ``next`` (``s'``).
 """
 
 from __future__ import annotations
@@ -19,14 +25,16 @@ from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import batched, fit, resolve_device
 from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
+from mood_cli.graphs.complete import complete_graph
 from mood_cli.graphs.format import CausalGraph, load_graph
-from mood_cli.models.flows import TupleFlow
+from mood_cli.models.flows import TARGETS, TupleFlow
 from mood_cli.models.layers import ACTIVATIONS, standardization
 from mood_cli.stages.configs import FitFlowConfig
 
-__all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES"]
+__all__ = ["FitFlowConfig", "FitFlowResult", "run_fit_flow", "QUANTILES", "ORDERS"]
 
 QUANTILES = (0.001, 0.01, 0.05, 0.1)
+ORDERS = ("complete", "alternating")  # the no-graph flow: the complete DAG's mask, or no mask (ablation)
 
 
 @dataclass
@@ -47,6 +55,11 @@ def _check(cfg: FitFlowConfig) -> None:
         raise MoodError("give --graph GRAPH.yaml (MOOD-CRL) or --no-graph (MOOD-RL), not both or neither")
     if cfg.activation not in ACTIVATIONS:
         raise MoodError(f"unknown --activation '{cfg.activation}': choose one of {', '.join(ACTIVATIONS)}")
+    if cfg.target not in TARGETS:
+        raise MoodError(f"unknown --target '{cfg.target}': choose one of {', '.join(TARGETS)}")
+    if cfg.order is not None and (cfg.graph is not None or cfg.order not in ORDERS):
+        raise MoodError(f"--order '{cfg.order}' is for --no-graph flows and one of {', '.join(ORDERS)}: "
+                        "drop it with --graph")
 
 
 def _load(cfg: FitFlowConfig) -> tuple[TransitionData, CausalGraph | None]:
@@ -72,6 +85,16 @@ def _holdout_split(cfg: FitFlowConfig, x: torch.Tensor, device: torch.device) ->
     return hold, train
 
 
+def _adjacency(cfg: FitFlowConfig, data: TransitionData, graph: CausalGraph | None) -> torch.Tensor | None:
+    """The flow's mask: the graph's, else the complete time-ordered DAG's, else none (``--order alternating``)."""
+    if graph is not None:
+        return graph.adjacency()
+    if (cfg.order or "complete") == "complete":
+        n, m = data.obs_dim, data.act_dim
+        return complete_graph([f"s{i}" for i in range(n)], [f"a{j}" for j in range(m)]).adjacency()
+    return None
+
+
 def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     _check(cfg)
     out = check_output_path(cfg.output, [cfg.data])
@@ -80,9 +103,11 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     torch.manual_seed(cfg.seed)
     x = torch.as_tensor(data.tuples(), device=device)
     hold, train = _holdout_split(cfg, x, device)
-    mean, std = standardization(train)
-    adjacency = graph.adjacency() if graph is not None else None
-    flow = TupleFlow(x.shape[1], adjacency, cfg.transforms, cfg.hidden, cfg.activation, mean, std).to(device)
+    flow = TupleFlow(x.shape[1], _adjacency(cfg, data, graph), cfg.transforms, cfg.hidden, cfg.activation,
+                     target=cfg.target, obs_dim=data.obs_dim).to(device)
+    mean, std = standardization(flow.shear(train))
+    flow.mean.copy_(mean)
+    flow.std.copy_(std)
     run = StageRun(out, asdict(cfg), cfg.resume, cfg.quiet)
     last = _train(cfg, run, flow, train, hold, device)
     flow.eval()
@@ -94,6 +119,7 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     blob = {
         **flow.to_checkpoint(),
         "graph": graph.to_dict() if graph is not None else None,
+        "order": None if graph is not None else (cfg.order or "complete"),
         "env_id": data.env_id,
         "obs_dim": data.obs_dim,
         "act_dim": data.act_dim,

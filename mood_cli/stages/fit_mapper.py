@@ -7,10 +7,13 @@ With ``U = F(x)`` and ``U~ = F(x~)`` computed once over the data (paper Algorith
 G minimises the L1 loss :math:`\| U - G(\tilde U) \|_1` over the coordinates it predicts
 (those of ``s'`` and ``r`` for a causal flow, all of them otherwise). The world
 checkpoint holds the flow, G, the env's termination rule and time limit, the data's
-episode start states and the default log-likelihood threshold ``c``. Where the env's rule is
-unknown (not built in, no ``--env-spec``) it holds a classifier of ``terminals`` on ``s'`` learned
-from the data (:mod:`mood_cli.models.termination`), or no termination when the data has no
-terminal rows.
+episode start states and the default log-likelihood threshold ``c`` for each OOD score: the
+``logp_quantile`` quantile of the training tuples' :math:`\log p(x)` (``tuple``) and of their
+:math:`\log p(s', r \mid s, a)` (``transition``), and the 1% quantile of each factor of the
+log density (log p(s), log p(a | s), log p(s', r | s, a)) that ``train-policy`` splits its cuts by.
+Where the env's rule is unknown (not built in, no ``--env-spec``) it holds a classifier of
+``terminals`` on ``s'`` learned from the data (:mod:`mood_cli.models.termination`), or no
+termination when the data has no terminal rows.
 """
 
 from __future__ import annotations
@@ -33,12 +36,15 @@ from mood_cli.models.flows import TupleFlow
 from mood_cli.models.layers import ACTIVATIONS
 from mood_cli.models.termination import TERMINATION_MODES, termination_rule
 from mood_cli.models.worlds.base import WorldModel, usable
-from mood_cli.models.worlds.flow import FlowWorld, Mapper, perturbed
-from mood_cli.models.worlds.mlp import MLPWorld, mlp_targets
+from mood_cli.models.worlds.flow import FACTORS, FlowWorld, Mapper, factor_sums, perturbed
+from mood_cli.models.worlds.mlp import MLP_TARGETS, MLPWorld, mlp_targets
 from mood_cli.models.worlds.mopo import ARCHITECTURES, MopoWorld, fit_ensemble
 from mood_cli.stages.configs import FitMapperConfig
 
-__all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors"]
+__all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors",
+           "FACTOR_QUANTILE"]
+
+FACTOR_QUANTILE = 0.01  # each factor's own threshold, for the split of the cuts in train-policy's metrics
 
 
 @dataclass
@@ -104,6 +110,8 @@ def _check(cfg: FitMapperConfig) -> None:
         raise MoodError("--epochs and --batch-size must be at least 1")
     if (cfg.kind == "flow") != (cfg.flow is not None):
         raise MoodError("--kind flow needs --flow FLOW.pt from `mood fit-flow`; --kind mlp and mopo take none")
+    if cfg.target is not None and cfg.target not in MLP_TARGETS:
+        raise MoodError(f"unknown --target '{cfg.target}' of --kind mlp: choose one of {', '.join(MLP_TARGETS)}")
     if cfg.termination not in TERMINATION_MODES or cfg.termination_epochs < 1:
         raise MoodError(f"--termination must be one of {', '.join(TERMINATION_MODES)} and --termination-epochs "
                         f"at least 1, got {cfg.termination!r} and {cfg.termination_epochs}")
@@ -187,21 +195,31 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
         threshold = float(quantiles[key])
     else:
         threshold = torch.quantile(batched(flow.log_prob, x)[:1_000_000].double(), cfg.logp_quantile).item()
-    extra = {"logp_threshold": threshold, "logp_quantile": cfg.logp_quantile, "logp_quantiles": quantiles,
-             "graph": blob.get("graph")}
-    return FlowWorld(facts, flow, mapper), extra
+    world = FlowWorld(facts, flow, mapper)
+    extra = {"logp_threshold": threshold, "logp_thresholds": {"tuple": threshold}, "logp_quantile": cfg.logp_quantile,
+             "logp_quantiles": quantiles, "graph": blob.get("graph"), "order": blob.get("order")}
+    if world.separable:  # the factors of log p exist: calibrate the transition score and each factor's cut
+        factors = batched(lambda rows: factor_sums(flow.log_prob_parts(rows), n, m), x)[:1_000_000].double()
+        extra["logp_thresholds"]["transition"] = torch.quantile(factors[:, 2], cfg.logp_quantile).item()
+        extra["factor_thresholds"] = dict(zip(FACTORS, torch.quantile(factors, FACTOR_QUANTILE, dim=0).tolist(),
+                                              strict=True))
+        run.log("thresholds c: " + ", ".join(f"{k} {v:.3f}" for k, v in extra["logp_thresholds"].items()))
+    return world, extra
 
 
 def build_mlp_world(cfg: FitMapperConfig, data: TransitionData, device: torch.device,
                     run: StageRun) -> tuple[WorldModel, dict[str, Any]]:
-    """The MLP baseline: L1 on standardised (s' - s, r)."""
+    """The MLP baseline: L1 on standardised (s' - s, r) (``delta``) or (s', r) (``next``)."""
     facts = world_facts(data, cfg)
     s, a, s2, r = _tensors(data, device)
-    inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r)
-    world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.io_statistics(inputs, targets)).to(device)
+    target = cfg.target or "delta"
+    inputs, targets = torch.cat([s, a], dim=1), mlp_targets(s, s2, r, target)
+    world = MLPWorld(facts, cfg.hidden, cfg.activation, MLPWorld.io_statistics(inputs, targets),
+                     target=target).to(device)
     y = (targets - world.out_mean) / world.out_std
+    what = "(s' - s, r)" if target == "delta" else "(s', r)"
     run.open()
-    run.log(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts (s' - s, r)")
+    run.log(f"{len(s)} transitions; MLP {list(cfg.hidden)} predicts {what}")
 
     def loss_fn(rows: torch.Tensor) -> torch.Tensor:
         return (world.standardized_output(s[rows], a[rows]) - y[rows]).abs().sum(1).mean()

@@ -4,7 +4,9 @@ from the data alone (OptiDICE).
 Every ``eval_every`` episodes the policy is run in the real env, for evaluation only,
 and a row goes to ``metrics.csv``: episodes, real return and its standard error, and,
 for the rollout algorithms, the mean model return, episode length, OOD-truncation rate and
-termination rate over the training episodes since the last row. For OptiDICE one
+termination rate over the training episodes since the last row; in a flow world, the cut steps
+per episode whose factor fell below its own 1% quantile (``cut_state``: log p(s); ``cut_action``:
+log p(a | s); ``cut_transition``: log p(s', r | s, a); a cut can count under several). For OptiDICE one
 "episode" is ``steps_per_episode`` gradient steps (default 10), so its curve shares the
 x-axis. Each row also holds the agent's statistics (``agent.stat_keys``: PPO's losses, entropy,
 approximate KL, clip fraction and explained variance; REINFORCE's loss and baseline; OptiDICE's
@@ -35,7 +37,8 @@ from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch
 from mood_cli.models.worlds import world_from_checkpoint
-from mood_cli.models.worlds.model_env import ModelEnv
+from mood_cli.models.worlds.flow import FACTORS
+from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
 from mood_cli.stages.configs import TrainPolicyConfig
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS"]
@@ -59,7 +62,7 @@ def method_label(world_blob: dict | None, algo: str) -> str:
     if world_blob is None:
         return "Online"
     if world_blob["world_kind"] == "flow":
-        return "MOOD-CRL" if world_blob.get("adjacency") is not None else "MOOD-RL"
+        return "MOOD-CRL" if world_blob.get("graph") is not None else "MOOD-RL"
     return world_blob["world_kind"].upper()
 
 
@@ -75,12 +78,19 @@ def _check(cfg: TrainPolicyConfig) -> None:
                         "--data is for --algo optidice")
     if cfg.env_module and not cfg.env:
         raise MoodError("--env-module MODULE needs --env EnvId (the id the module registers)")
-    if cfg.ood_bootstrap is not None and cfg.algo != "ppo":
-        raise MoodError("--ood-bootstrap/--ood-terminal are PPO's: REINFORCE's Monte-Carlo return never bootstraps "
-                        "and OptiDICE has no model; drop the flag or use --algo ppo")
+    alias = {True: "bootstrap", False: "terminal", None: cfg.ood_cut}[cfg.ood_bootstrap]
+    if cfg.ood_cut is not None and cfg.ood_cut != alias:
+        raise MoodError(f"--ood-{alias} (deprecated) contradicts --ood-cut {cfg.ood_cut}: give --ood-cut alone")
     check_applicable(cfg)
     if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None):
         raise MoodError("--logp-threshold and --max-steps apply to training in a --world model: drop them")
+    if cfg.world is None and (alias is not None or cfg.ood_score is not None):
+        raise MoodError("--ood-cut, --ood-score and --ood-bootstrap/--ood-terminal apply to training in a world "
+                        "model (--world): drop them for Online and OptiDICE")
+    if cfg.ood_cut is not None and cfg.ood_cut not in OOD_CUTS:
+        raise MoodError(f"unknown --ood-cut '{cfg.ood_cut}': choose one of {', '.join(OOD_CUTS)}")
+    if cfg.ood_score is not None and cfg.ood_score not in OOD_SCORES:
+        raise MoodError(f"unknown --ood-score '{cfg.ood_score}': choose one of {', '.join(OOD_SCORES)}")
     if cfg.episodes < 1 or cfg.eval_every < 1 or cfg.eval_episodes < 1 or (cfg.batch_episodes or 1) < 1:
         raise MoodError("--episodes, --eval-every, --eval-episodes and --batch-episodes must be at least 1")
 
@@ -93,8 +103,9 @@ class Evaluator:
     """
 
     def __init__(self, cfg: TrainPolicyConfig, env_id: str, run: StageRun, agent: Agent,
-                 device: torch.device) -> None:
+                 device: torch.device, model_env: ModelEnv | None = None) -> None:
         self.cfg, self.run, self.policy, self.device = cfg, run, agent.policy, device
+        self.model_env = model_env
         self.env = RealEnv(env_id, cfg.eval_episodes)
         self.window: list[EpisodeBatch] = []
         self.stats = WindowMeans(agent.stat_keys)
@@ -122,12 +133,18 @@ class Evaluator:
         """Mean return, length, OOD-truncation and termination rate of the training episodes in ``window``."""
         w, n_ep = self.window, sum(b.n for b in self.window)
         nan = float("nan")
-        return {
+        means = {
             "model_return": sum(float(b.returns.sum()) for b in w) / n_ep if n_ep else nan,
             "model_length": sum(float(b.lengths.sum()) for b in w) / n_ep if n_ep else nan,
             "truncation_rate": sum(float(b.ood.any(0).sum()) for b in w) / n_ep if n_ep else nan,
-            "termination_rate": sum(float(b.terminated.any(0).sum()) for b in w) / n_ep if n_ep else nan,
+            "termination_rate": sum(float((b.terminated & ~b.ood).any(0).sum()) for b in w) / n_ep
+            if n_ep else nan,
         }
+        env = self.model_env
+        if env is not None and env.factor_thresholds is not None:  # the cuts split by factor, then reset
+            means.update({f"cut_{f}": env.cut_counts[f] / n_ep if n_ep else nan for f in FACTORS})
+            env.cut_counts = dict.fromkeys(env.cut_counts, 0)
+        return means
 
 
 def _optidice(cfg: TrainPolicyConfig, device: torch.device) -> tuple[OptiDICE, str]:
@@ -146,10 +163,18 @@ def _train_env(cfg: TrainPolicyConfig, blob: dict | None,
     if blob is None:
         env_id = resolve_env(None, cfg.env, cfg.env_module)
         return RealEnv(env_id, 1), env_id, None
-    threshold = cfg.logp_threshold if cfg.logp_threshold is not None else blob.get("logp_threshold")
+    score = cfg.ood_score or "tuple"
+    thresholds = blob.get("logp_thresholds") or {"tuple": blob.get("logp_threshold")}
+    if score not in thresholds:  # a world without a density has no threshold at all: no cut by log p
+        raise MoodError(f"--ood-score {score} needs a flow world whose density separates into factors "
+                        f"(a masked flow with the pass-through mapper, fitted by this mood); {cfg.world} "
+                        "has none: drop --ood-score or refit the world")
+    threshold = cfg.logp_threshold if cfg.logp_threshold is not None else thresholds.get(score)
     c = float("-inf") if threshold is None else threshold
-    world = world_from_checkpoint(blob)
-    return ModelEnv(world, blob["start_states"], c, cfg.max_steps, device), blob["facts"]["env_id"], threshold
+    cut = cfg.ood_cut or ("bootstrap" if cfg.ood_bootstrap else "terminal")  # --ood-bootstrap: deprecated alias
+    env = ModelEnv(world_from_checkpoint(blob), blob["start_states"], c, cfg.max_steps, device, cut=cut,
+                   score=score, factor_thresholds=blob.get("factor_thresholds"))
+    return env, blob["facts"]["env_id"], threshold
 
 
 def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
@@ -189,7 +214,8 @@ def _train(cfg: TrainPolicyConfig, run: StageRun, agent: Agent, train_env: Batch
     state = run.state
     start = int(state["done"]) if state is not None else 0
     run.open(record, resumed=f"resumed after {start} episodes", tensorboard=cfg.tensorboard)
-    evaluate = Evaluator(cfg, record["env_id"], run, agent, device)
+    evaluate = Evaluator(cfg, record["env_id"], run, agent, device,
+                         train_env if isinstance(train_env, ModelEnv) else None)
     gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler
     if state is not None:
         agent.load_state_dict(state["agent"])

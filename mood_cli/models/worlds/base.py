@@ -37,6 +37,11 @@ class WorldModel(nn.Module):
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
         raise NotImplementedError
 
+    def predict_factors(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        """(s', r, log_p, factors): ``factors`` (B, 3) are log p(s), log p(a | s) and log p(s', r | s, a)
+        where the model's density separates that way, else None."""
+        return (*self.predict(s, a), None)
+
     def register_io_stats(self, stats: dict[str, Tensor] | None = None) -> None:
         """Buffers standardising the (s, a) inputs and (s' - s, r) targets of a regression world."""
         n, m = self.obs_dim, self.act_dim
@@ -73,12 +78,16 @@ class WorldModel(nn.Module):
                         "of the tuple to abduct the noise from): ask the interventional query, or use a flow world")
 
     @torch.no_grad()
-    def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        nxt, r, logp = self.predict(s, a)
+    def terminated(self, nxt: Tensor) -> Tensor:
+        """The env's termination rule on predicted next states, or the learned one where the world holds it."""
         done = terminated_by(self.facts.get("termination") or [], nxt)
         if self.termination_model is not None:
             done |= self.termination_model.terminated(nxt)
-        return nxt, r, done, logp
+        return done
+
+    def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        nxt, r, logp = self.predict(s, a)
+        return nxt, r, self.terminated(nxt), logp
 
     def to_checkpoint(self) -> dict[str, Any]:
         raise NotImplementedError
