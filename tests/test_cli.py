@@ -190,6 +190,15 @@ def test_mopo_options_with_the_flow_kind_are_refused(ip_world, ip_data, tmp_path
                        "--hidden applies to --kind flow or --kind mlp only", out=out)
 
 
+_SEEN: list = []
+
+
+def _record(cfg):
+    """A stage for the builder's test: it records its config and returns it."""
+    _SEEN.append(cfg)
+    return cfg
+
+
 def test_the_builder_handles_every_kind_of_option(tmp_path):
     """Flags with custom names, optional values, on/off pairs, repeatable parsed options, variadic arguments."""
     from dataclasses import dataclass, field
@@ -210,13 +219,13 @@ def test_the_builder_handles_every_kind_of_option(tmp_path):
         do: list[tuple[str, float]] = field(default_factory=list, metadata={
             "help": "NAME=VALUE", "multiple": True, "parse": "assignment", "flags": ("--do",)})
 
-    seen = []
+    seen = _SEEN
     demo = typer.Typer()
 
-    @config_command(demo, "demo", Demo)
-    def run(cfg: Demo) -> None:
+    @config_command(demo, "demo", Demo, run="tests.test_cli:_record")
+    def run(cfg: Demo, res: Demo) -> None:
         """A demo."""
-        seen.append(cfg)
+        assert res is cfg  # the stage's result reaches the printer
 
     @demo.command("other")
     def other() -> None:  # a second command, so "demo" is a subcommand

@@ -9,13 +9,13 @@ through :func:`~mood_cli.core.errors.guarded`, with no traceback and no output f
 from __future__ import annotations
 
 import sys
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from mood_cli.cli.graph import graph_app
 from mood_cli.cli.options import config_command
-from mood_cli.core.errors import MoodError, guarded
+from mood_cli.core.errors import MoodError
 from mood_cli.core.runs import console
 from mood_cli.stages.configs import (
     CollectConfig,
@@ -47,49 +47,43 @@ def _main(threads: Annotated[int, typer.Option(help="Torch CPU threads (0 = torc
 
 
 def _echo_table(markdown: str, *paths: object) -> None:
-    """Print a grid stage's table and the files it wrote."""
+    """Print a stage's table and the files it wrote."""
     typer.echo(markdown)
     typer.echo(f"wrote {', '.join(map(str, paths[:-1]))} and {paths[-1]}")
 
 
-@config_command(app, "collect", CollectConfig)
-def collect(cfg: CollectConfig) -> None:
+def _graph_or_no_graph(cfg: FitFlowConfig) -> None:
+    if cfg.graph is None and not cfg.no_graph:
+        raise MoodError("give --graph GRAPH.yaml (MOOD-CRL) or --no-graph (MOOD-RL), not both or neither")
+
+
+@config_command(app, "collect", CollectConfig, run="mood_cli.stages.collect:run_collect")
+def collect(cfg: CollectConfig, res: Any) -> None:
     """Record every transition of a REINFORCE agent learning online in the real env (HDF5)."""
-    from mood_cli.stages.collect import run_collect
-    res = guarded(lambda: run_collect(cfg))
     console.print(f"wrote {res.output}: {res.transitions} transitions, {res.episodes} episodes; mean return "
                   f"first 100 {res.mean_return_first:z.1f}, last 100 {res.mean_return_last:z.1f} "
                   f"({res.steps_per_second:.0f} steps/s)")
 
 
-@config_command(app, "split", SplitConfig)
-def split(cfg: SplitConfig) -> None:
+@config_command(app, "split", SplitConfig, run="mood_cli.stages.split:run_split")
+def split(cfg: SplitConfig, res: Any) -> None:
     """Select an episode range (or a state range) of a data set, deterministically from the seed."""
-    from mood_cli.stages.split import run_split
-    res = guarded(lambda: run_split(cfg))
     console.print(f"wrote {res.output}: {res.transitions} transitions from {res.episodes} episodes; "
                   f"top-10% episode return {res.top10_return:z.1f}")
 
 
-@config_command(app, "fit-flow", FitFlowConfig)
-def fit_flow(cfg: FitFlowConfig) -> None:
+@config_command(app, "fit-flow", FitFlowConfig, run="mood_cli.stages.fit_flow:run_fit_flow", check=_graph_or_no_graph)
+def fit_flow(cfg: FitFlowConfig, res: Any) -> None:
     """Fit the causal normalizing flow F to the (s, a, s', r) tuples of a data set."""
-    from mood_cli.stages.fit_flow import run_fit_flow
-
-    def go():
-        if cfg.graph is None and not cfg.no_graph:
-            raise MoodError("give --graph GRAPH.yaml (MOOD-CRL) or --no-graph (MOOD-RL), not both or neither")
-        return run_fit_flow(cfg)
-    res = guarded(go)
     console.print(f"wrote {res.output}: log-likelihood per tuple train {res.train_loglik:.3f}, held-out "
                   f"{res.holdout_loglik:.3f}; inverse passes per layer {res.passes}")
 
 
-@config_command(app, "fit-mapper", FitMapperConfig)
-def fit_mapper(cfg: FitMapperConfig) -> None:
+@config_command(app, "fit-mapper", FitMapperConfig, run="mood_cli.stages.fit_mapper:run_fit_mapper")
+def fit_mapper(cfg: FitMapperConfig, res: Any) -> None:
     """Fit a world model (the flow's base-space mapper G, or the MLP / MOPO baseline) and write it."""
-    from mood_cli.stages.fit_mapper import format_errors, run_fit_mapper
-    res = guarded(lambda: run_fit_mapper(cfg))
+    from mood_cli.stages.fit_mapper import format_errors
+
     for line in format_errors(res.errors):
         console.print(line)
     term = res.termination
@@ -100,61 +94,49 @@ def fit_mapper(cfg: FitMapperConfig) -> None:
     console.print(f"wrote {res.output}: {res.kind} world, default log-likelihood threshold c = {c}")
 
 
-@config_command(app, "train-policy", TrainPolicyConfig)
-def train_policy(cfg: TrainPolicyConfig) -> None:
+@config_command(app, "train-policy", TrainPolicyConfig, run="mood_cli.stages.train_policy:run_train_policy")
+def train_policy(cfg: TrainPolicyConfig, res: Any) -> None:
     """Train a policy inside a world model, online in the real env, or with OptiDICE from the data."""
-    from mood_cli.stages.train_policy import run_train_policy
-    res = guarded(lambda: run_train_policy(cfg))
     console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:z.1f} "
                   f"+- {res.final_real_se:z.1f} (best {res.best_real_return:z.1f})")
 
 
-@config_command(app, "evaluate", EvaluateConfig)
-def evaluate(cfg: EvaluateConfig) -> None:
+@config_command(app, "evaluate", EvaluateConfig, run="mood_cli.stages.evaluate:run_evaluate")
+def evaluate(cfg: EvaluateConfig, out: Any) -> None:
     """Run a policy in the real env over seeded episodes; print mean and standard error.
 
     On Hopper, Walker2d and HalfCheetah the D4RL-normalised score is printed too (and written to --json).
     """
-    from mood_cli.stages.evaluate import run_evaluate
-    out = guarded(lambda: run_evaluate(cfg))
     res, score = out.eval, out.d4rl
     normalised = f"; D4RL-normalised score {score[0]:z.1f} +- {score[1]:z.1f}" if score else ""
     typer.echo(f"{out.env_id}: return {res.mean:z.1f} +- {res.se:z.1f} (standard error, {len(res.returns)} "
                f"episodes){normalised}")
 
 
-@config_command(app, "report", ReportConfig)
-def report(cfg: ReportConfig) -> None:
+@config_command(app, "report", ReportConfig, run="mood_cli.stages.report:run_any_report")
+def report(cfg: ReportConfig, res: Any) -> None:
     """Aggregate runs into a results table (Markdown, CSV) and learning curves (PNG)."""
-    from mood_cli.stages.report import run_any_report
-    res = guarded(lambda: run_any_report(cfg))
-    typer.echo(res.table_markdown)
-    per_run = f", {res.runs_path} (one row per run)" if res.runs_path else ""
-    typer.echo(f"wrote {res.table_path}, {res.csv_path}{per_run} and {res.plot_path}")
+    paths = [res.table_path, res.csv_path, *([f"{res.runs_path} (one row per run)"] if res.runs_path else []),
+             res.plot_path]
+    _echo_table(res.table_markdown, *paths)
 
 
-@config_command(app, "eval-model", EvalModelConfig)
-def eval_model(cfg: EvalModelConfig) -> None:
+@config_command(app, "eval-model", EvalModelConfig, run="mood_cli.stages.eval_model:run_eval_model")
+def eval_model(cfg: EvalModelConfig, res: Any) -> None:
     """One-step and open-loop H-step errors of world models on the training split and another split."""
-    from mood_cli.stages.eval_model import run_eval_model
-    res = guarded(lambda: run_eval_model(cfg))
-    typer.echo(res.table_markdown)
-    typer.echo(f"wrote {res.table_path}, {res.csv_path} and {res.plot_path}")
+    _echo_table(res.table_markdown, res.table_path, res.csv_path, res.plot_path)
 
 
-@config_command(app, "grid-errors", GridErrorsConfig)
-def grid_errors(cfg: GridErrorsConfig) -> None:
+@config_command(app, "grid-errors", GridErrorsConfig, run="mood_cli.stages.grid_errors:run_grid_errors")
+def grid_errors(cfg: GridErrorsConfig, res: Any) -> None:
     """The paper's grid experiment: L1 next-cell error per state and action (heatmaps, seen/unseen means)."""
-    from mood_cli.stages.grid_errors import run_grid_errors
-    res = guarded(lambda: run_grid_errors(cfg))
     _echo_table(res.table_markdown, res.table_path, res.csv_path, res.pairs_csv_path, res.plot_path)
 
 
-@config_command(app, "counterfactual", CounterfactualConfig)
-def counterfactual(cfg: CounterfactualConfig) -> None:
+@config_command(app, "counterfactual", CounterfactualConfig, run="mood_cli.stages.counterfactual:run_counterfactual")
+def counterfactual(cfg: CounterfactualConfig, res: Any) -> None:
     """What if: the counterfactual (or interventional) s' and r of each factual row under an intervention."""
-    from mood_cli.stages.counterfactual import run_counterfactual
-    sm = guarded(lambda: run_counterfactual(cfg)).summary
+    sm = res.summary
     line = f"wrote {cfg.output}: {sm['query']} answers for {sm['rows']} rows ({sm['world_kind']} world)"
     if "in_support" in sm:
         line += f"; {sm['in_support']} in support (log p(s*, a*) >= {sm['support_threshold']:.3f})"
@@ -163,15 +145,15 @@ def counterfactual(cfg: CounterfactualConfig) -> None:
         rs = sm["restore"]
         typer.echo(f"simulator: {rs['restored']} rows restored to {rs['tolerance']:g}, {rs['failed']} left out "
                    f"({rs['clipped_velocity']} with a clipped velocity)")
-        for split, e in sm["errors"].items():
-            typer.echo(f"{split:15s} rows {e['rows']:6d}   s' MAE {e['s_next_mae']:.5f}   r MAE {e['reward_mae']:.5f}")
+        for split_name, e in sm["errors"].items():
+            typer.echo(f"{split_name:15s} rows {e['rows']:6d}   s' MAE {e['s_next_mae']:.5f}   "
+                       f"r MAE {e['reward_mae']:.5f}")
 
 
-@config_command(app, "grid-counterfactual", GridCounterfactualConfig)
-def grid_counterfactual(cfg: GridCounterfactualConfig) -> None:
+@config_command(app, "grid-counterfactual", GridCounterfactualConfig,
+                run="mood_cli.stages.grid_counterfactual:run_grid_counterfactual")
+def grid_counterfactual(cfg: GridCounterfactualConfig, res: Any) -> None:
     """The grid: the counterfactual of every (cell, move) pair against the env's own step, as heatmaps."""
-    from mood_cli.stages.grid_counterfactual import run_grid_counterfactual
-    res = guarded(lambda: run_grid_counterfactual(cfg))
     _echo_table(res.table_markdown, res.table_path, res.csv_path, res.plot_path)
 
 

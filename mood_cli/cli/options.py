@@ -28,20 +28,21 @@ for an optional value, ``list[str]`` for a repeatable option); its metadata may 
 
 How to add a command: write its config dataclass and its stage function, then in :mod:`mood_cli.cli.app`::
 
-    @config_command(app, "eval-model", EvalModelConfig)
-    def eval_model(cfg: EvalModelConfig) -> None:
+    @config_command(app, "eval-model", EvalModelConfig, run="mood_cli.stages.eval_model:run_eval_model")
+    def eval_model(cfg: EvalModelConfig, res: EvalModelResult) -> None:
         \"\"\"One line of help for the command.\"\"\"
-        from mood_cli.stages.eval_model import run_eval_model   # heavy imports inside, so --help stays fast
-        res = guarded(lambda: run_eval_model(cfg))
-        typer.echo(...)
+        typer.echo(...)                                          # print the stage's summary
 
-The generated command parses the options, builds the config by keyword (parse errors through
-:func:`~mood_cli.core.errors.guarded`) and calls the function with it. ``tests/test_cli.py`` checks
-that every command's options agree with its config's fields in name, default and help.
+The generated command parses the options, builds the config by keyword, imports and runs the stage
+(its heavy imports happen only then, so ``mood --help`` stays fast), all through
+:func:`~mood_cli.core.errors.guarded`, and passes the config and the result to the function.
+``tests/test_cli.py`` checks that every command's options agree with its config's fields in name,
+default and help.
 """
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import typing
 from collections.abc import Callable
@@ -138,21 +139,36 @@ def _to_config(cls: type[C], values: dict[str, Any]) -> C:
     return cls(**{f.name: parse_value(f, values[f.name]) for f in cli_fields(cls)})
 
 
-def config_command(app: typer.Typer, name: str, cls: type[C]) -> Callable[[Callable[[C], None]], Callable[..., None]]:
-    """Decorate ``fn(cfg)`` to register command ``name`` whose options are ``cls``'s fields.
+Show = Callable[[C, Any], None]
 
-    The command's help is ``fn``'s docstring; ``fn`` receives the config built from the options.
+
+def config_command(app: typer.Typer, name: str, cls: type[C], run: str,
+                   check: Callable[[C], None] | None = None) -> Callable[[Show], Callable[..., None]]:
+    """Decorate ``show(cfg, result)`` to register command ``name`` whose options are ``cls``'s fields.
+
+    The command builds the config from its options, runs ``check(cfg)`` (a command-line-only rule)
+    and then the stage ``run`` (``"module:function"``, imported only when the command runs, so
+    ``mood --help`` stays light), all through :func:`~mood_cli.core.errors.guarded`, and hands the
+    stage's result to ``show`` to print. The command's help is ``show``'s docstring.
     """
-    def register(fn: Callable[[C], None]) -> Callable[..., None]:
+    def register(show: Show) -> Callable[..., None]:
         def command(**values: Any) -> None:
-            fn(guarded(lambda: _to_config(cls, values)))
+            cfg = guarded(lambda: _to_config(cls, values))
+            module, function = run.split(":")
+            stage = getattr(importlib.import_module(module), function)
+
+            def go() -> Any:
+                if check is not None:
+                    check(cfg)
+                return stage(cfg)
+            show(cfg, guarded(go))
 
         params = command_params(cls)
         command.__signature__ = inspect.Signature(params, return_annotation=None)  # type: ignore[attr-defined]
         command.__annotations__ = {p.name: p.annotation for p in params} | {"return": None}
-        command.__name__ = command.__qualname__ = fn.__name__
-        command.__doc__ = fn.__doc__
-        command.__module__ = fn.__module__
+        command.__name__ = command.__qualname__ = show.__name__
+        command.__doc__ = show.__doc__
+        command.__module__ = show.__module__
         CONFIG_OF[name] = cls
         app.command(name)(command)
         return command

@@ -26,10 +26,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import yaml
 from torch import Tensor
 
 from mood_cli.core.errors import MoodError
+from mood_cli.core.yaml_files import read_yaml
 from mood_cli.envs import grid
 
 __all__ = ["INF", "EnvSpec", "ENV_SPECS", "env_spec", "builtin_spec", "UserEnvSpec", "load_env_spec",
@@ -179,14 +179,7 @@ def load_env_spec(path: str | Path) -> UserEnvSpec:
     path = Path(path)
     if not path.is_file():
         raise MoodError(f"env spec {path} does not exist: pass a YAML file (see docs/environments.md)")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise MoodError(f"env spec {path} is not valid YAML{where}: fix the syntax") from None
-    except UnicodeDecodeError:
-        raise MoodError(f"env spec {path} is not a text file: pass a YAML env spec") from None
+    raw = read_yaml(path, "env spec")
     src = str(path)
     if not isinstance(raw, dict):
         raise MoodError(f"env spec {src}: the file must be a YAML mapping with keys among {', '.join(_SPEC_KEYS)}")

@@ -32,6 +32,7 @@ import torch
 import yaml
 
 from mood_cli.core.errors import MoodError
+from mood_cli.core.yaml_files import read_yaml
 
 __all__ = ["CausalGraph", "load_graph", "REWARD", "next_name"]
 
@@ -170,6 +171,10 @@ class CausalGraph:
                    parents={str(c): tuple(v or ()) for c, v in ps.items()}, env=d.get("env"), source=source)
 
 
+class _DuplicateKey(MoodError):
+    """A mapping with the same key twice (PyYAML would silently keep the last)."""
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """``yaml.SafeLoader`` that refuses a mapping with the same key twice (PyYAML keeps the last)."""
 
@@ -178,7 +183,7 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
-                raise MoodError(f"key '{key}' appears twice at line {key_node.start_mark.line + 1}: "
+                raise _DuplicateKey(f"key '{key}' appears twice at line {key_node.start_mark.line + 1}: "
                                 "merge the two entries into one")
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
@@ -190,13 +195,7 @@ def load_graph(path: str | Path) -> CausalGraph:
     if not path.is_file():
         raise MoodError(f"graph file {path} does not exist: pass one of graphs/*.yaml or your own")
     try:
-        raw = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except MoodError as exc:
+        raw = read_yaml(path, "graph", _UniqueKeyLoader)
+    except _DuplicateKey as exc:
         raise MoodError(f"graph {path}: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise MoodError(f"graph {path} is not valid YAML{where}: fix the syntax") from None
-    except UnicodeDecodeError:
-        raise MoodError(f"graph {path} is not a text file: pass a YAML graph") from None
     return CausalGraph.from_dict(raw, source=str(path))
