@@ -17,7 +17,7 @@ for an optional value, ``list[str]`` for a repeatable option); its metadata may 
   e.g. ``WORLD...``);
 - ``multiple``: True for a repeatable option whose values are parsed one by one (``--world LABEL=PATH``
   given twice, ``--do NAME=VALUE``); the field holds the list of parsed values;
-- ``parse``: the name of a parser in :data:`mood_cli.core.config.PARSERS` (``sizes``: ``64,64`` ->
+- ``parse``: the name of a parser in :data:`mood_cli.core.config.PARSERS` (``sizes`` and ``ints``: ``64,64`` ->
   ``(64, 64)``; ``label_path``: ``LABEL=PATH`` -> ``(label, path)``; ``assignment``: ``NAME=VALUE`` ->
   ``(name, float)``) or a function ``str -> value``; a parse error is one ``error:`` line;
 - ``path``: True to show ``PATH`` as the value's name in the help (``metavar``: any other name);

@@ -36,6 +36,7 @@ __all__ = [
     "save_checkpoint",
     "load_checkpoint",
     "check_output_path",
+    "check_output_dir",
 ]
 
 FORMAT = "mood"
@@ -144,6 +145,14 @@ def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> Path:
             raise MoodError(f"output {path} is inside the input folder {p}: choose another -o path")
         if Path(p).exists() and path.exists() and path.resolve() == Path(p).resolve():
             raise MoodError(f"output {path} is also an input: choose another -o path")
+    return path
+
+
+def check_output_dir(path: str | Path) -> Path:
+    """Refuse an output folder path that is an existing file (a stage writing several files there)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise MoodError(f"output {path} is a file: pass a folder with -o")
     return path
 
 

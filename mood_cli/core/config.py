@@ -32,7 +32,7 @@ from typing import Any
 
 from mood_cli.core.errors import MoodError
 
-__all__ = ["flag", "default_of", "check_applicable", "overrides", "NO_DEFAULT", "PARSERS", "parse_sizes",
+__all__ = ["flag", "default_of", "check_applicable", "overrides", "NO_DEFAULT", "PARSERS", "parse_ints", "parse_sizes",
            "format_sizes", "parse_label_path", "parse_assignment"]
 
 #: What :func:`default_of` returns for a field without a default (a required option).
@@ -89,19 +89,24 @@ def overrides(cfg: Any) -> dict[str, Any]:
             if "sets" in f.metadata and getattr(cfg, f.name) is not None}
 
 
-def parse_sizes(text: str) -> tuple[int, ...]:
-    """Comma-separated layer sizes: ``"64,64,64"`` -> ``(64, 64, 64)``.
+def parse_ints(text: str, what: str = "values", example: str = "1,5,10") -> tuple[int, ...]:
+    """Comma-separated positive integers: ``"1,5,10"`` -> ``(1, 5, 10)``; ``what`` names them in errors.
 
-    >>> parse_sizes("512,512")
-    (512, 512)
+    >>> parse_ints("1,5,10")
+    (1, 5, 10)
     """
     try:
-        sizes = tuple(int(t) for t in text.split(","))
+        values = tuple(int(t) for t in text.split(","))
     except ValueError:
-        raise MoodError(f"layer sizes '{text}' must be comma-separated integers, e.g. 64,64,64") from None
-    if not sizes or min(sizes) < 1:
-        raise MoodError(f"layer sizes '{text}' must be positive")
-    return sizes
+        raise MoodError(f"{what} '{text}' must be comma-separated integers, e.g. {example}") from None
+    if not values or min(values) < 1:
+        raise MoodError(f"{what} '{text}' must be positive")
+    return values
+
+
+def parse_sizes(text: str) -> tuple[int, ...]:
+    """Comma-separated layer sizes: ``"64,64,64"`` -> ``(64, 64, 64)``."""
+    return parse_ints(text, "layer sizes", "64,64,64")
 
 
 def format_sizes(sizes: tuple[int, ...]) -> str:
@@ -142,6 +147,7 @@ def parse_assignment(spec: str) -> tuple[str, float]:
 #: shown as text, its inverse (None: the default is shown as it is).
 PARSERS: dict[str, tuple[Callable[[str], Any], Callable[[Any], str] | None]] = {
     "sizes": (parse_sizes, format_sizes),
+    "ints": (parse_ints, format_sizes),
     "label_path": (parse_label_path, None),
     "assignment": (parse_assignment, None),
 }

@@ -93,10 +93,10 @@ def fit_termination(s_next: np.ndarray, terminals: np.ndarray, epochs: int, seed
     y = torch.as_tensor(np.asarray(terminals, dtype=np.float32), device=device)
     torch.manual_seed(seed)
     clf = TerminationClassifier(x.shape[1], hidden, activation).to(device)
-    mean, std = standardization(x[train.to(device)])
+    tr = train.to(device)
+    mean, std = standardization(x[tr])
     clf.mean.copy_(mean)
     clf.std.copy_(std)
-    tr = train.to(device)
     pos = float(y[tr].sum())
     loss = nn.BCEWithLogitsLoss(pos_weight=torch.tensor((len(train) - pos) / max(pos, 1.0), device=device))
 

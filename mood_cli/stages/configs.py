@@ -332,7 +332,7 @@ class EvalModelConfig:
     output: str = field(default="eval-model", metadata={
         **OUTPUT, "help": "Output folder for results.md, results.csv and results.png."})
     horizons: tuple[int, ...] = field(default=(1, 5, 10, 25, 50), metadata={
-        "help": "Open-loop horizons H, comma-separated.", "parse": "sizes"})
+        "help": "Open-loop horizons H, comma-separated.", "parse": "ints"})
     starts: int = field(default=500, metadata={"help": "Start rows K per split and horizon (fewer if fewer exist)."})
     rows: int = field(default=20_000, metadata={"help": "Rows for the one-step MAE (evenly spaced)."})
     seed: int = field(default=0, metadata={"help": "Seed of the start rows."})

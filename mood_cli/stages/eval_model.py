@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from mood_cli.core.artifacts import atomic_write, load_checkpoint, provenance, write_csv
+from mood_cli.core.artifacts import atomic_write, check_output_dir, load_checkpoint, provenance, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.core.stage import StageRun
@@ -88,12 +88,10 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
         return {"starts": 0, "s_mae": float("nan"), "r_mae": float("nan"), "unusable": float("nan")}
     rng = np.random.default_rng(seed)
     pick = np.sort(rng.choice(ok, size=min(starts, len(ok)), replace=False))
-    obs = torch.as_tensor(data.observations, device=device)
-    act = torch.as_tensor(data.actions, device=device)
-    s = obs[pick]
+    s = torch.as_tensor(data.observations[pick], device=device)  # only the start rows go to the device
     unusable = torch.zeros(len(pick), dtype=torch.bool, device=device)
     for k in range(horizon):
-        nxt, r, _ = world.predict_mean(s, act[pick + k])
+        nxt, r, _ = world.predict_mean(s, torch.as_tensor(data.actions[pick + k], device=device))
         good = usable(nxt, r)
         unusable |= ~good
         s = torch.where(good[:, None], nxt, s)
@@ -124,9 +122,7 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
     labels = [label for label, _ in specs]
     if len(set(labels)) != len(labels):
         raise MoodError(f"world labels {', '.join(labels)} repeat: give each world a distinct LABEL=PATH")
-    out = Path(cfg.output)
-    if out.exists() and not out.is_dir():
-        raise MoodError(f"output {out} is a file: pass a folder with -o")
+    out = check_output_dir(cfg.output)
     json_path = Path(cfg.json) if cfg.json else None
     if json_path is not None and json_path.is_dir():
         raise MoodError(f"--json {json_path} is a folder: pass a file path")

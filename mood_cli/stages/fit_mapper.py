@@ -65,11 +65,9 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
     ``finite_fraction`` is the share of usable predictions.
     """
     n = min(rows, len(data))
-    idx = torch.linspace(0, len(data) - 1, n).long()
-    s = torch.as_tensor(data.observations, device=device)[idx]
-    a = torch.as_tensor(data.actions, device=device)[idx]
-    s2 = torch.as_tensor(data.next_observations, device=device)[idx]
-    r = torch.as_tensor(data.rewards, device=device)[idx]
+    idx = torch.linspace(0, len(data) - 1, n).long().numpy()  # index on the host: only these rows go to the device
+    s, a, s2, r = (torch.as_tensor(col[idx], device=device)
+                   for col in (data.observations, data.actions, data.next_observations, data.rewards))
     preds = [world.predict_mean(s[i:i + 8192], a[i:i + 8192]) for i in range(0, n, 8192)]
     p_s2 = torch.cat([p[0] for p in preds])
     p_r = torch.cat([p[1] for p in preds])
@@ -194,12 +192,12 @@ def build_flow_world(cfg: FitMapperConfig, data: TransitionData, device: torch.d
     if key in quantiles:
         threshold = float(quantiles[key])
     else:
-        threshold = torch.quantile(batched(flow.log_prob, x)[:1_000_000].double(), cfg.logp_quantile).item()
+        threshold = torch.quantile(batched(flow.log_prob, x[:1_000_000]).double(), cfg.logp_quantile).item()
     world = FlowWorld(facts, flow, mapper)
     extra = {"logp_threshold": threshold, "logp_thresholds": {"tuple": threshold}, "logp_quantile": cfg.logp_quantile,
              "logp_quantiles": quantiles, "graph": blob.get("graph"), "order": blob.get("order")}
     if world.separable:  # the factors of log p exist: calibrate the transition score and each factor's cut
-        factors = batched(lambda rows: factor_sums(flow.log_prob_parts(rows), n, m), x)[:1_000_000].double()
+        factors = batched(lambda rows: factor_sums(flow.log_prob_parts(rows), n, m), x[:1_000_000]).double()
         extra["logp_thresholds"]["transition"] = torch.quantile(factors[:, 2], cfg.logp_quantile).item()
         extra["factor_thresholds"] = dict(zip(FACTORS, torch.quantile(factors, FACTOR_QUANTILE, dim=0).tolist(),
                                               strict=True))

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mood_cli.core.artifacts import atomic_write, load_checkpoint, write_csv
+from mood_cli.core.artifacts import atomic_write, check_output_dir, load_checkpoint, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.grid import GRID_ID, MOVE_ACTIONS, MOVES, SIZE, next_cell, observation
@@ -74,9 +74,7 @@ def counterfactual_cell_errors(world: FlowWorld, data) -> np.ndarray:
 
 def run_grid_counterfactual(cfg: GridCounterfactualConfig) -> GridCounterfactualResult:
     """Write ``grid_counterfactual.md``, ``.csv`` and ``.png`` (interventional and counterfactual heatmaps)."""
-    out = Path(cfg.output)
-    if out.exists() and not out.is_dir():
-        raise MoodError(f"output {out} is a file: pass a folder with -o")
+    out = check_output_dir(cfg.output)
     data = load_dataset(cfg.data)
     grid_pairs(data, cfg.data)
     blob = load_checkpoint(cfg.world, "world")

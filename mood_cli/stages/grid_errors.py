@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mood_cli.core.artifacts import atomic_write, load_checkpoint, write_csv
+from mood_cli.core.artifacts import atomic_write, check_output_dir, load_checkpoint, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.grid import GRID_ID, MOVES, OBSTACLES, SIZE, free_cells, move_of, state_index
@@ -189,9 +189,7 @@ def run_grid_errors(cfg: GridErrorsConfig) -> GridErrorsResult:
     baseline = cfg.baseline or labels[-1]
     if baseline not in labels:
         raise MoodError(f"--baseline {baseline} is not a world label ({', '.join(labels)}): pass one of them")
-    out = Path(cfg.output)
-    if out.exists() and not out.is_dir():
-        raise MoodError(f"output {out} is a file: pass a folder with -o")
+    out = check_output_dir(cfg.output)
     data = load_dataset(cfg.data)
     cells, moves = grid_pairs(data, cfg.data)
     models = grid_errors([(label, _load_world(label, path)) for label, path in cfg.worlds], data)

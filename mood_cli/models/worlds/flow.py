@@ -26,7 +26,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from mood_cli.models.counterfactual import counterfactual_tuple
+from mood_cli.models.counterfactual import counterfactual_tuple, generations
 from mood_cli.models.flows import TupleFlow
 from mood_cli.models.layers import mlp
 from mood_cli.models.worlds.base import WorldModel
@@ -72,15 +72,7 @@ def perturbed(s: Tensor, a: Tensor) -> Tensor:
 
 def output_generations(adjacency: Tensor, first: int) -> int:
     """Topological generations of the sub-DAG on variables ``first..D-1`` (the s' and r block)."""
-    A = adjacency[first:, first:].clone()
-    A.fill_diagonal_(False)
-    remaining = torch.ones(len(A), dtype=torch.bool)
-    gens = 0
-    while remaining.any():
-        ready = remaining & ~(A[:, remaining].any(1))
-        remaining &= ~ready
-        gens += 1
-    return gens
+    return len(generations(adjacency[first:, first:]))
 
 
 class FlowWorld(WorldModel):
@@ -94,12 +86,8 @@ class FlowWorld(WorldModel):
         n, m = self.obs_dim, self.act_dim
         # With pass-through of u_s, u_a, the inverse only solves the generations of the (s', r) block.
         self.passes = output_generations(flow.adjacency, n + m) if flow.adjacency is not None else None
-
-    @property
-    def separable(self) -> bool:
-        """True when ``G`` passes ``u_s, u_a`` through a masked flow: the log density's factors exist."""
-        n, m = self.obs_dim, self.act_dim
-        return self.passes is not None and len(self.mapper.config["outputs"]) == self.flow.config["features"] - n - m
+        #: ``G`` passes ``u_s, u_a`` through a masked flow: the log density's factors exist
+        self.separable = self.passes is not None and len(mapper.config["outputs"]) == flow.config["features"] - n - m
 
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         return self.predict_factors(s, a)[:3]
