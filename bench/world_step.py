@@ -1,11 +1,13 @@
 """World-model steps per second, batched, against the real MuJoCo env's steps per second.
 
-    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024]
+    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024] [--compile]
 
 Prints one table per env: steps/s of each model kind at each batch size and the ratio to the
 real env stepped with random actions (one env, gymnasium's own wrappers, in the same run: the
 mean of a reading just before and one just after the models, since this VM's speed drifts).
-Target: MOOD-CRL at batch 1024 at least 10x the real Walker2d-v5.
+With ``--compile`` each kind also gets a row for its step through ``torch.compile``
+(:mod:`mood_cli.models.compiled`, rows padded to a power of two; compile time not counted), and
+the largest difference from the eager step's next states and log-likelihoods.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import torch
 from common import best_of, build_worlds, machine
 
 from mood_cli.envs.real import make_env
+from mood_cli.models.compiled import RowCompiled
 
 T = TypeVar("T")
 
@@ -51,36 +54,67 @@ def around_real_env(env_id: str, work: Callable[[], T]) -> tuple[float, float, f
     return (before + after) / 2, before, after, result
 
 
+def batch(world, starts: torch.Tensor, b: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``b`` seeded start states and uniform random actions."""
+    s = starts[torch.randint(len(starts), (b,), generator=torch.Generator().manual_seed(0))]
+    a = torch.rand(b, world.act_dim, generator=torch.Generator().manual_seed(1)) * 2 - 1
+    return s, a
+
+
+def time_step(world, starts: torch.Tensor, step: Callable, b: int) -> float:
+    """Median seconds of one ``step(s, a)`` on a batch of ``b`` (after a warm-up call, which compiles)."""
+    s, a = batch(world, starts, b)
+    world.generator = torch.Generator().manual_seed(0)
+    with torch.inference_mode():
+        return best_of(lambda: step(s, a), repeat=5, number=3)
+
+
+def compiled_error(world, starts: torch.Tensor, step: RowCompiled, b: int) -> float:
+    s, a = batch(world, starts, b)
+    with torch.inference_mode():
+        world.generator = torch.Generator().manual_seed(0)
+        eager = world.step(s, a)
+        world.generator = torch.Generator().manual_seed(0)
+        comp = step(s, a)
+    return max(float((eager[i] - comp[i]).abs().max()) for i in (0, 3) if torch.isfinite(eager[i]).all())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--envs", nargs="+", default=["InvertedPendulum-v5", "Hopper-v5", "Walker2d-v5",
                                                     "HalfCheetah-v5"])
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 256, 1024])
     ap.add_argument("--workdir", default=None)
+    ap.add_argument("--compile", action="store_true", help="also time each world's step through torch.compile")
     args = ap.parse_args()
     print(f"machine: {machine()}")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="mood-bench-"))
     for env_id in args.envs:
         worlds = build_worlds(env_id, work / env_id)
 
-        def time_models(worlds=worlds) -> dict[str, list[float]]:
+        errors: dict[str, float] = {}
+
+        def time_models(worlds=worlds, errors=errors) -> dict[str, list[float]]:
             rates: dict[str, list[float]] = {}
             for kind, (world, starts) in worlds.items():
-                for b in args.batches:
-                    s = starts[torch.randint(len(starts), (b,), generator=torch.Generator().manual_seed(0))]
-                    a = torch.rand(b, world.act_dim) * 2 - 1
-                    world.generator = torch.Generator().manual_seed(0)
-                    with torch.inference_mode():
-                        t = best_of(lambda w=world, s=s, a=a: w.step(s, a), repeat=5, number=3)
-                    rates.setdefault(kind, []).append(b / t)
+                steps = {kind: world.step}
+                if args.compile:
+                    steps[f"{kind} compiled"] = RowCompiled(world.step)
+                for name, step in steps.items():
+                    for b in args.batches:
+                        rates.setdefault(name, []).append(b / time_step(world, starts, step, b))
+                    if isinstance(step, RowCompiled):
+                        errors[name] = compiled_error(world, starts, step, max(args.batches))
             return rates
 
         real, before, after, rates = around_real_env(env_id, time_models)
         print(f"\n{env_id}: real env {real:,.0f} steps/s (random actions, 1 env; {before:,.0f} before the "
               f"models, {after:,.0f} after)")
-        print(f"{'model':10s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
+        print(f"{'model':19s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
         for kind, row in rates.items():
-            print(f"{kind:10s} " + " ".join(f"{f'{r:,.0f} ({r / real:5.1f}x)':>22s}" for r in row))
+            print(f"{kind:19s} " + " ".join(f"{f'{r:,.0f} ({r / real:5.1f}x)':>22s}" for r in row))
+        for kind, err in errors.items():
+            print(f"{kind}: largest |difference| from the eager step (s' and log p) {err:.1e}")
 
 
 if __name__ == "__main__":

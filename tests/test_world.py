@@ -122,3 +122,24 @@ def test_fast_inverse_matches_the_full_inverse(ip_world):
         logp_full = world.flow.log_prob(full)
     assert torch.allclose(nxt, full[:, 5:9], atol=1e-5) and torch.allclose(r, full[:, 9], atol=1e-5)
     assert torch.allclose(logp, logp_full, atol=1e-3), "log p from the last pass must equal the flow's density"
+
+
+def test_compiled_step_agrees_with_the_eager_step(ip_world):
+    """``compile=True`` (torch.compile, rows padded to a power of two) gives the eager rollout within 1e-5."""
+    blob = load_checkpoint(ip_world, "world")
+    world = world_from_checkpoint(blob)
+    starts, c = blob["start_states"], blob["logp_threshold"]
+    eager = ModelEnv(world, starts, threshold=c, max_steps=30, factor_thresholds=blob["factor_thresholds"])
+    fast = ModelEnv(world, starts, threshold=c, max_steps=30, factor_thresholds=blob["factor_thresholds"],
+                    compile=True)
+    with torch.no_grad():
+        for rows in (3, 1):  # padded to 4, and a graph of its own
+            eager.reset(rows, 7), fast.reset(rows, 7)
+            idx, a = torch.arange(rows), torch.linspace(-1, 1, rows)[:, None]
+            for _ in range(5):
+                e, f = eager.step(idx, a), fast.step(idx, a)
+                assert torch.allclose(e.obs, f.obs, atol=1e-5) and torch.allclose(e.reward, f.reward, atol=1e-5)
+                assert torch.allclose(e.log_p, f.log_p, atol=1e-4, rtol=1e-5)
+                assert torch.equal(e.terminated, f.terminated) and torch.equal(e.ood, f.ood)
+    assert fast._transition.failed is None, fast._transition.failed  # it compiled, it did not fall back
+    assert eager.cut_counts == fast.cut_counts

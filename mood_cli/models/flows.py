@@ -119,7 +119,7 @@ class TupleFlow(nn.Module):
         autograd the triples are cached until a parameter changes (an optimiser step, a load or a
         device move changes its version or storage), which saves a third of a small-batch step.
         """
-        if torch.is_grad_enabled():
+        if torch.is_grad_enabled() or torch.compiler.is_compiling():
             return self._masked_layers()
         key = tuple((p.data_ptr(), p._version) for p in self.parameters())
         if self._weights_cache is None or self._weights_cache[0] != key:

@@ -82,8 +82,9 @@ def _check(cfg: TrainPolicyConfig) -> None:
     if cfg.ood_cut is not None and cfg.ood_cut != alias:
         raise MoodError(f"--ood-{alias} (deprecated) contradicts --ood-cut {cfg.ood_cut}: give --ood-cut alone")
     check_applicable(cfg)
-    if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None):
-        raise MoodError("--logp-threshold and --max-steps apply to training in a --world model: drop them")
+    if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None or cfg.compile):
+        raise MoodError("--logp-threshold, --max-steps and --compile apply to training in a --world model: "
+                        "drop them")
     if cfg.world is None and (alias is not None or cfg.ood_score is not None):
         raise MoodError("--ood-cut, --ood-score and --ood-bootstrap/--ood-terminal apply to training in a world "
                         "model (--world): drop them for Online and OptiDICE")
@@ -142,8 +143,9 @@ class Evaluator:
         }
         env = self.model_env
         if env is not None and env.factor_thresholds is not None:  # the cuts split by factor, then reset
-            means.update({f"cut_{f}": env.cut_counts[f] / n_ep if n_ep else nan for f in FACTORS})
-            env.cut_counts = dict.fromkeys(env.cut_counts, 0)
+            counts = env.cut_counts
+            means.update({f"cut_{f}": counts[f] / n_ep if n_ep else nan for f in FACTORS})
+            env.reset_counts()
         return means
 
 
@@ -173,7 +175,7 @@ def _train_env(cfg: TrainPolicyConfig, blob: dict | None,
     c = float("-inf") if threshold is None else threshold
     cut = cfg.ood_cut or ("bootstrap" if cfg.ood_bootstrap else "terminal")  # --ood-bootstrap: deprecated alias
     env = ModelEnv(world_from_checkpoint(blob), blob["start_states"], c, cfg.max_steps, device, cut=cut,
-                   score=score, factor_thresholds=blob.get("factor_thresholds"))
+                   score=score, factor_thresholds=blob.get("factor_thresholds"), compile=cfg.compile)
     return env, blob["facts"]["env_id"], threshold
 
 

@@ -11,7 +11,8 @@ Example (it needs a world checkpoint of ``mood fit-mapper``, so the test suite s
 model returned a non-finite value; ``ModelEnv``'s ``cut="bootstrap"``, so the learner decides what a
 cut means), or at the time limit. ``info["log_p"]`` holds the
 log-likelihood (``inf`` for models without a density). It vectorises with
-``gymnasium.make_vec("mood/World-v0", num_envs=8, world=...)``.
+``gymnasium.make_vec("mood/World-v0", num_envs=8, world=...)``; ``compile=True`` runs the world's
+step through ``torch.compile`` (:mod:`mood_cli.models.compiled`), which matters most here, one row a step.
 """
 
 from __future__ import annotations
@@ -38,12 +39,12 @@ class WorldEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, world: str | Path, logp_threshold: float | None = None,
-                 max_episode_steps: int | None = None, device: str = "cpu") -> None:
+                 max_episode_steps: int | None = None, device: str = "cpu", compile: bool = False) -> None:
         blob = load_checkpoint(world, "world")
         model = world_from_checkpoint(blob)
         c = logp_threshold if logp_threshold is not None else blob.get("logp_threshold")
         self.model_env = ModelEnv(model, blob["start_states"], float("-inf") if c is None else c,
-                                  max_episode_steps, device, cut="bootstrap")
+                                  max_episode_steps, device, cut="bootstrap", compile=compile)
         facts = blob["facts"]
         n = int(facts["obs_dim"])
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
