@@ -41,7 +41,7 @@ from mood_cli.envs.real import resolve_env
 from mood_cli.envs.restore import RESTORE_TOL, Simulator, check_restoration, restorable
 from mood_cli.graphs.format import REWARD, next_name
 from mood_cli.models.counterfactual import block_log_prob
-from mood_cli.models.worlds import WorldModel, world_from_checkpoint
+from mood_cli.models.worlds import WorldModel, load_world
 from mood_cli.models.worlds.base import usable
 from mood_cli.models.worlds.flow import FlowWorld
 from mood_cli.stages.configs import CounterfactualConfig
@@ -132,17 +132,6 @@ def choose_actions(source: str, data: TransitionData, rows: np.ndarray, facts: d
     return policy.act(torch.as_tensor(data.observations[rows], dtype=torch.float32)).numpy()
 
 
-def _load_world(path: str, env_id: str | None, obs_dim: int, act_dim: int, what: str) -> tuple[WorldModel, dict]:
-    blob = load_checkpoint(path, "world")
-    world = world_from_checkpoint(blob).eval()
-    facts = blob["facts"]
-    if env_id and facts["env_id"] != env_id:
-        raise MoodError(f"the data set was collected on {env_id} but {what} {path} is of {facts['env_id']}: "
-                        "pass a data set of the world's env")
-    if (facts["obs_dim"], facts["act_dim"]) != (obs_dim, act_dim):
-        raise MoodError(f"the data set has {obs_dim}/{act_dim} state/action dimensions but {what} {path} has "
-                        f"{facts['obs_dim']}/{facts['act_dim']}: pass a data set of the world's env")
-    return world, blob
 
 
 def _support_world(cfg: CounterfactualConfig, world: WorldModel, blob: dict, data: TransitionData
@@ -150,7 +139,7 @@ def _support_world(cfg: CounterfactualConfig, world: WorldModel, blob: dict, dat
     if cfg.support is None:
         causal = isinstance(world, FlowWorld) and world.flow.adjacency is not None
         return (world, blob) if causal else (None, None)
-    sw, sblob = _load_world(cfg.support, data.env_id, data.obs_dim, data.act_dim, "--support world")
+    sw, sblob = load_world(cfg.support, data.env_id, (data.obs_dim, data.act_dim), cfg.data, what="--support world")
     if not isinstance(sw, FlowWorld) or sw.flow.adjacency is None:
         raise MoodError(f"--support {cfg.support} is a {sw.kind} world without a causal flow: pass a MOOD-CRL "
                         "world (a flow fitted with --graph)")
@@ -305,7 +294,7 @@ def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
         check_output_path(cfg.json, inputs)
     device = resolve_device(cfg.device)
     data = load_dataset(cfg.data)
-    world, blob = _load_world(cfg.world, data.env_id, data.obs_dim, data.act_dim, "world")
+    world, blob = load_world(cfg.world, data.env_id, (data.obs_dim, data.act_dim), cfg.data)
     facts = blob["facts"]
     env_id = resolve_env(data.env_id or facts["env_id"], cfg.env, cfg.env_module,
                          cfg.data if data.env_id else f"the world {cfg.world}")

@@ -35,7 +35,7 @@ from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
-from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds import check_world, world_from_checkpoint
 from mood_cli.models.worlds.base import WorldModel, usable
 from mood_cli.stages.configs import EvalModelConfig, parse_world_spec
 from mood_cli.stages.fit_mapper import one_step_errors
@@ -103,16 +103,6 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
             "unusable": unusable.float().mean().item()}
 
 
-def _check_world(label: str, path: str, blob: dict[str, Any], data: TransitionData, source: str) -> None:
-    facts = blob.get("facts") or {}
-    if data.env_id and facts.get("env_id") != data.env_id:
-        raise MoodError(f"world {label}={path} was fitted on {facts.get('env_id')} but {source} was collected on "
-                        f"{data.env_id}: evaluate each world on splits of its own env")
-    if (facts.get("obs_dim"), facts.get("act_dim")) != (data.obs_dim, data.act_dim):
-        raise MoodError(f"world {label}={path} has {facts.get('obs_dim')}/{facts.get('act_dim')} state/action "
-                        f"dimensions but {source} has {data.obs_dim}/{data.act_dim}: pass splits of its env")
-
-
 def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
     if not cfg.worlds:
         raise MoodError("give at least one world checkpoint (e.g. mood eval-model world.pt --data low.h5 ...)")
@@ -132,7 +122,8 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
     for label, path in specs:
         blob = load_checkpoint(path, "world")
         for name, d in splits.items():
-            _check_world(label, path, blob, d, cfg.data if name == "train" else cfg.other)
+            check_world(blob, f"{label}={path}", d.env_id, (d.obs_dim, d.act_dim),
+                        cfg.data if name == "train" else cfg.other, "evaluate each world on splits of its own env")
         blobs.append((label, path, blob))
     runs = {k: consecutive_run(d) for k, d in splits.items()}
     longest = max(int(r.max()) for r in runs.values())

@@ -23,14 +23,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mood_cli.core.artifacts import atomic_write, check_output_dir, load_checkpoint, write_csv
+from mood_cli.core.artifacts import atomic_write, check_output_dir, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.grid import GRID_ID, MOVE_ACTIONS, MOVES, SIZE, next_cell, observation
-from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds import load_world
 from mood_cli.models.worlds.flow import FlowWorld
 from mood_cli.stages.configs import GridCounterfactualConfig
 from mood_cli.stages.grid_errors import (
+    GRID_FIX,
     ModelErrors,
     cell_errors,
     grid_pairs,
@@ -77,11 +78,7 @@ def run_grid_counterfactual(cfg: GridCounterfactualConfig) -> GridCounterfactual
     out = check_output_dir(cfg.output)
     data = load_dataset(cfg.data)
     grid_pairs(data, cfg.data)
-    blob = load_checkpoint(cfg.world, "world")
-    if (blob.get("facts") or {}).get("env_id") != GRID_ID:
-        raise MoodError(f"world {cfg.world} was fitted on {(blob.get('facts') or {}).get('env_id')} data, not "
-                        f"{GRID_ID}: fit it on the grid's seen split (`mood split all.h5 --states 45:225`)")
-    world = world_from_checkpoint(blob).eval()
+    world, _ = load_world(cfg.world, GRID_ID, source=cfg.data, fix=GRID_FIX)
     if not isinstance(world, FlowWorld):
         raise MoodError(f"world {cfg.world} is a {world.kind} world: only a flow world can answer counterfactual "
                         "queries; score the others with `mood grid-errors`")

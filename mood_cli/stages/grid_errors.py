@@ -40,18 +40,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mood_cli.core.artifacts import atomic_write, check_output_dir, load_checkpoint, write_csv
+from mood_cli.core.artifacts import atomic_write, check_output_dir, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.grid import GRID_ID, MOVES, OBSTACLES, SIZE, free_cells, move_of, state_index
-from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds import load_world
 from mood_cli.models.worlds.base import WorldModel
 from mood_cli.stages.configs import GridErrorsConfig, parse_world_spec
 
 __all__ = [
     "UNSEEN_BELOW", "GridErrorsConfig", "GridErrorsResult", "ModelErrors", "parse_world_spec",
     "next_cell_error", "grid_pairs", "cell_errors", "seen_unseen_means", "grid_errors", "heatmaps", "run_grid_errors",
-    "revealable_pairs",
+    "revealable_pairs", "GRID_FIX",
 ]
 
 UNSEEN_BELOW = 45  # the paper's test states: s < 45 (rows 0-2); the training states are s >= 45
@@ -169,13 +169,11 @@ def grid_errors(worlds: Sequence[tuple[str, WorldModel]], data: TransitionData) 
     return models
 
 
-def _load_world(label: str, path: str) -> WorldModel:
-    blob = load_checkpoint(path, "world")
-    env_id = (blob.get("facts") or {}).get("env_id")
-    if env_id != GRID_ID:
-        raise MoodError(f"world {label}={path} was fitted on {env_id} data, not {GRID_ID}: fit it on the grid's "
-                        f"seen split (`mood split all.h5 --states 45:225 -o seen.h5`)")
-    return world_from_checkpoint(blob)
+GRID_FIX = "fit it on the grid's seen split (`mood split all.h5 --states 45:225 -o seen.h5`)"
+
+
+def _load_world(label: str, path: str, data: str = "the grid data") -> WorldModel:
+    return load_world(path, GRID_ID, source=data, fix=GRID_FIX, what=f"world {label}")[0]
 
 
 def run_grid_errors(cfg: GridErrorsConfig) -> GridErrorsResult:
@@ -192,7 +190,7 @@ def run_grid_errors(cfg: GridErrorsConfig) -> GridErrorsResult:
     out = check_output_dir(cfg.output)
     data = load_dataset(cfg.data)
     cells, moves = grid_pairs(data, cfg.data)
-    models = grid_errors([(label, _load_world(label, path)) for label, path in cfg.worlds], data)
+    models = grid_errors([(label, _load_world(label, path, cfg.data)) for label, path in cfg.worlds], data)
     base = next(m for m in models if m.label == baseline)
     reveal = revealable_pairs(data)
     rows = [{"model": m.label, "kind": m.kind, "seen": m.seen, "unseen": m.unseen,
