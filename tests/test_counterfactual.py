@@ -15,9 +15,10 @@ from typer.testing import CliRunner
 from mood_cli.agents.policy import GaussianPolicy
 from mood_cli.cli.app import app
 from mood_cli.core.artifacts import load_checkpoint, save_checkpoint
+from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import load_dataset, save_dataset
 from mood_cli.envs.grid import GRID_ID
-from mood_cli.envs.real import env_facts
+from mood_cli.envs.real import env_facts, make_env
 from mood_cli.envs.restore import Simulator, check_restoration
 from mood_cli.graphs.format import load_graph
 from mood_cli.models.counterfactual import block_log_prob, counterfactual_tuple
@@ -133,6 +134,26 @@ def test_restored_inverted_pendulum_reproduces_the_factual_next_state(ip_data):
     assert good.all() and err.max() <= 1e-6
     shifted = data.next_observations + 1e-3  # a wrong record is caught
     assert not check_restoration(sim, data.observations, data.actions, shifted, data.rewards)[0].any()
+
+
+def test_any_env_observing_qpos_and_qvel_is_restored_and_others_are_refused():
+    """Swimmer-v5 observes (qpos[2:], qvel): the layout is found from the model, not from a table."""
+    env = make_env("Swimmer-v5")
+    obs, _ = env.reset(seed=3)
+    env.action_space.seed(3)
+    rows = []
+    for _ in range(40):
+        a = env.action_space.sample()
+        nxt, r, *_ = env.step(a)
+        rows.append((obs, a, nxt, r))
+        obs = nxt
+    s, a, s2, r = (np.array(c, dtype=np.float64) for c in zip(*rows, strict=True))
+    sim = Simulator("Swimmer-v5")
+    assert sim.layout.skip == 2 and sim.layout.velocity_clip is None
+    good, err = check_restoration(sim, s, a, s2, r)
+    assert good.all(), err.max()
+    with pytest.raises(MoodError, match="cannot restore the simulator state of Reacher-v5"):
+        Simulator("Reacher-v5")  # its observation holds sines and cosines of the joint angles
 
 
 def test_clipped_hopper_velocity_is_flagged():

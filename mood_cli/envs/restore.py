@@ -1,15 +1,20 @@
 r"""The simulator's answer to "what if": restore a MuJoCo env's state from an observation, step an action.
 
 MuJoCo's dynamics are deterministic, so the true counterfactual of a transition ``(s, a, s', r)`` under an
-alternative action ``a*`` is one step of the simulator from ``s`` with ``a*``. The observation of the four
-built-in MuJoCo envs holds the whole physics state except the root's x position:
+alternative action ``a*`` is one step of the simulator from ``s`` with ``a*``. Any MuJoCo env whose
+observation is exactly ``(qpos[k:], qvel)`` (:func:`~mood_cli.envs.layout.observation_layout` finds ``k`` by
+matching values) holds the whole physics state except the ``k`` leading root coordinates:
 
 - ``InvertedPendulum-v5``: ``obs = (qpos, qvel)`` (2 + 2): restored exactly;
-- ``Hopper-v5``, ``Walker2d-v5``, ``HalfCheetah-v5``: ``obs = (qpos[1:], qvel)``. The root x is set to 0:
-  nothing in the dynamics depends on it (the floor is uniform), and the reward's forward velocity is the
-  step's own x displacement over ``dt``, which the env computes from the restored state. Hopper's and
-  Walker2d's observations clip every velocity to [-10, 10]; a row with a velocity at the clip cannot be
-  restored (the true velocity is unknown) and is flagged, not simulated.
+- ``Hopper-v5``, ``Walker2d-v5``, ``HalfCheetah-v5``: ``obs = (qpos[1:], qvel)``; ``Swimmer-v5``:
+  ``(qpos[2:], qvel)``. The left-out root coordinates are set to 0: nothing in the dynamics depends on
+  them (the floor is uniform), and a reward's forward velocity is the step's own x displacement over
+  ``dt``, which the env computes from the restored state. Hopper's and Walker2d's observations clip every
+  velocity to [-10, 10] (``VELOCITY_CLIPS``); a row with a velocity at the clip cannot be restored (the
+  true velocity is unknown) and is flagged, not simulated.
+
+An observation with anything else in it (Ant's contact forces, sines and cosines of angles) cannot be
+restored, and ``--truth`` refuses it.
 
 Before trusting a restored state, :func:`check_restoration` steps the *factual* action from it and
 compares the result with the data's ``s'`` and ``r``, in float64 before any float32 cast: a row is
@@ -35,9 +40,10 @@ import mujoco
 import numpy as np
 
 from mood_cli.core.errors import MoodError
+from mood_cli.envs.layout import observation_layout
 from mood_cli.envs.real import make_env
 
-__all__ = ["Layout", "LAYOUTS", "RESTORE_TOL", "Simulator", "restorable", "check_restoration"]
+__all__ = ["Layout", "VELOCITY_CLIPS", "RESTORE_TOL", "Simulator", "restorable", "check_restoration"]
 
 #: The restoration check's tolerance on ``|simulated - recorded| / max(1, |recorded|)`` per entry of s' and r.
 RESTORE_TOL = 1e-6
@@ -51,29 +57,37 @@ class Layout:
     velocity_clip: float | None = None
 
 
-LAYOUTS: dict[str, Layout] = {
-    "InvertedPendulum-v5": Layout(skip=0),
-    "Hopper-v5": Layout(skip=1, velocity_clip=10.0),
-    "Walker2d-v5": Layout(skip=1, velocity_clip=10.0),
-    "HalfCheetah-v5": Layout(skip=1),
-}
+#: Envs (by the name before the version) whose observation clips every velocity: gymnasium's
+#: Hopper and Walker2d observe ``np.clip(qvel, -10, 10)``, which no value-matching can tell from a run
+#: that never reached the clip.
+VELOCITY_CLIPS: dict[str, float] = {"Hopper": 10.0, "Walker2d": 10.0}
 
 
-def restorable(env_id: str | None) -> Layout:
-    """The layout of an env whose state can be restored from its observation, or a clear error."""
-    if env_id not in LAYOUTS:
+def restorable(env_id: str | None, env=None) -> Layout:
+    """The layout of an env whose state can be restored from its observation, or a clear error.
+
+    ``env`` is the env itself, if already made (it is stepped a few times to find the layout).
+    """
+    why = "its observation is not (qpos[k:], qvel) of a MuJoCo model"
+    if env_id and "Grid" in env_id:
+        why += "; on the grid use `mood grid-counterfactual`"
+    layout = None
+    if env_id:
+        env = env if env is not None else make_env(env_id)
+        layout = observation_layout(env)
+    if layout is None or layout.extras:
         raise MoodError(f"--truth cannot restore the simulator state of {env_id or 'an unnamed env'} from its "
-                        f"observations: it supports {', '.join(LAYOUTS)}"
-                        + ("; on the grid use `mood grid-counterfactual`" if env_id and "Grid" in env_id else ""))
-    return LAYOUTS[env_id]
+                        f"observations: {why}; drop --truth")
+    return Layout(skip=layout.excluded, velocity_clip=VELOCITY_CLIPS.get(env_id.split("-")[0].split(":")[-1]))
 
 
 class Simulator:
     """One unwrapped env that answers ``step(s, a)`` for a batch of observations, row by row, in float64."""
 
     def __init__(self, env_id: str) -> None:
-        self.layout = restorable(env_id)
-        self.env = make_env(env_id).unwrapped
+        env = make_env(env_id)
+        self.layout = restorable(env_id, env)
+        self.env = env.unwrapped
         self.env.reset(seed=0)
         self.model, self.data = self.env.model, self.env.data
         nq, nv = self.model.nq, self.model.nv
