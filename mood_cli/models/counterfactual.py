@@ -33,8 +33,6 @@ factor ``log p(s, a)`` of the tuple density, which says whether ``(s, a*)`` lies
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import Tensor
 
@@ -110,25 +108,17 @@ def block_log_prob(flow: TupleFlow, x: Tensor, block: int) -> Tensor:
 
     When no variable of the block has a parent outside it (``s`` and ``a`` never have parents among
     ``s'`` and ``r``), ``u_{1..k}`` is a function of ``x_{1..k}`` alone with a triangular Jacobian, so
+    the factor is the sum of the block's per-coordinate terms of one forward pass
+    (:meth:`~mood_cli.models.flows.TupleFlow.log_prob_parts`):
 
     .. math:: \log p(x_{1..k}) = \sum_{i \le k} \log \mathcal N(u_i; 0, 1)
               + \log \left| \partial u_i / \partial x_i \right|
 
-    with the diagonal derivatives by autograd through ``encode`` (the remaining columns of ``x`` do not
-    matter). Needs a flow fitted with a graph: without one the layers' alternating orders mix the block
-    with the rest.
+    (the remaining columns of ``x`` do not matter). Needs a flow fitted with a graph: without one the
+    layers' alternating orders mix the block with the rest.
     """
     if flow.adjacency is None:
         raise ValueError("a flow without a graph has no factor log p(s, a)")
     if flow.adjacency[:block, block:].any():
         raise ValueError("the block has parents outside it")
-    with torch.enable_grad():
-        xg = x.detach().float().clone().requires_grad_(True)
-        u = flow.encode(xg)
-        diag = []
-        for i in range(block):
-            (g,) = torch.autograd.grad(u[:, i].sum(), xg, retain_graph=i < block - 1)
-            diag.append(g[:, i])
-    u = u.detach()[:, :block]
-    base = -0.5 * (u**2).sum(1) - 0.5 * block * math.log(2 * math.pi)
-    return base + torch.stack(diag, 1).abs().log().sum(1)
+    return flow.log_prob_parts(x.float())[:, :block].sum(1)
