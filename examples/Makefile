@@ -1,16 +1,18 @@
-# One env, one method, one seed: the pipeline's stages chained as file targets,
+# One env, one method, one replicate: the pipeline's stages chained as file targets,
 #   data -> splits -> flow -> world -> policy -> evaluate
-# (the paper's whole grid of envs, settings, methods and seeds is the Snakemake workflow, workflow/Snakefile:
+# (the paper's whole grid of envs, settings, methods and replicates is the Snakemake workflow, workflow/Snakefile:
 # docs/workflow.md).
 #
-#   make -f examples/Makefile -j2            # MOOD-CRL on InvertedPendulum, reinforce-low, seed 0, paper budgets
-#   make -f examples/Makefile ENV=Hopper SETTING=ppo-medium METHOD=MLP SEED=1 PRESET=fast -j2
+#   make -f examples/Makefile -j2            # MOOD-CRL on InvertedPendulum, reinforce-low, replicate 0, paper budgets
+#   make -f examples/Makefile ENV=Hopper SETTING=ppo-medium METHOD=MLP REPLICATE=1 PRESET=fast -j2
 #   make -f examples/Makefile grid-ood       # the grid OOD experiment (CNF against MLP and MLP-next)
 #
-# The files go where the workflow puts them (ROOT/ENV/..., ROOT = runs/PRESET), so the two share finished
-# stages and `mood report --grid ROOT` reads either. The budgets are the preset's in workflow/config.yaml
-# (its `preset` unless PRESET is given), and any of them can be set here too: FLOW_EPOCHS=500. A rerun skips
-# finished artifacts; the training stages continue an interrupted run with --resume.
+# Replicate R (REPLICATE=R; SEED=R is the same) is the workflow's: its own data set (collect --seed R), splits,
+# flow, world and policy, every stage with --seed R, in ROOT/ENV/rR/ (ROOT = runs/PRESET), where the workflow
+# puts them, so the two share finished stages and `mood report --grid ROOT` reads either. The budgets and
+# method options are the preset's in workflow/config.yaml (its `preset` unless PRESET is given), and any of
+# them can be set here too: FLOW_EPOCHS=500. A rerun skips finished artifacts; the training stages continue an
+# interrupted run with --resume.
 
 CONFIG ?= workflow/config.yaml
 PYTHON ?= .venv/bin/python
@@ -18,11 +20,11 @@ MOOD ?= .venv/bin/mood --threads 1
 ENV ?= InvertedPendulum
 SETTING ?= reinforce-low
 METHOD ?= MOOD-CRL
-SEED ?= 0
+REPLICATE ?= $(if $(SEED),$(SEED),0)
 
-# From $(CONFIG): PRESET (its `preset`), that preset's budgets as COLLECT_EPISODES, LOW_EPISODES, ...,
-# EVALUATE_EPISODES (a null is left unset), and the env's ENV_ID and GRAPH; a value given on the command line
-# or in the environment wins.
+# From $(CONFIG): PRESET (its `preset`), that preset's budgets and options as COLLECT_EPISODES, LOW_EPISODES,
+# ..., EVAL_EPISODES, FLOW_TARGET, OOD_CUT, ... (a null is left unset), and the env's ENV_ID and GRAPH; a value
+# given on the command line or in the environment wins.
 CONFIG_VARS := $(shell $(PYTHON) -c 'import sys, yaml; c = yaml.safe_load(open(sys.argv[1])); \
   p = sys.argv[2] or c["preset"]; e = c["env_specs"][sys.argv[3]]; \
   v = dict(PRESET=p, ENV_ID=e["id"], GRAPH=e["graph"], **{k.upper(): x for k, x in c["presets"][p].items()}); \
@@ -36,7 +38,7 @@ $(foreach kv,$(CONFIG_VARS),$(eval $(subst =, ?= ,$(kv))))
 world_MOOD-CRL := crl
 world_MOOD-RL := rl
 world_MOPO := mopo
-world_MLP := mlp
+world_MLP := $(if $(filter next,$(MLP_TARGET)),mlp-next,mlp)
 WORLD := $(world_$(METHOD))
 ifeq ($(WORLD),)
 $(error METHOD must be MOOD-CRL, MOOD-RL, MOPO or MLP; Online and OptiDICE runs are in workflow/Snakefile)
@@ -49,8 +51,14 @@ endif
 OTHER := $(if $(filter low,$(QUALITY)),medium,low)
 EPISODES := $(if $(filter ppo,$(ALGO)),$(PPO_EPISODES),$(REINFORCE_EPISODES))
 ROOT ?= runs/$(PRESET)
-E := $(ROOT)/$(ENV)
-POLICY := $(E)/$(SETTING)/$(METHOD)/seed$(SEED).pt
+ifeq ($(shell echo '$(REPLICATE)' | grep -xE '[0-9]+'),)
+$(error REPLICATE must be a whole number >= 0, e.g. REPLICATE=1)
+endif
+R := $(REPLICATE)
+E := $(ROOT)/$(ENV)/r$(R)
+POLICY := $(E)/$(SETTING)/$(METHOD)/seed$(R).pt
+# the flow worlds' score compared with c (the other worlds have no density to score)
+OOD := --ood-cut $(OOD_CUT)$(if $(filter crl rl,$(WORLD)), --ood-score $(OOD_SCORE))
 # --quality low / medium, or the preset's episode range; at most MAX_ROWS transitions
 split_args = $(if $($(1)_EPISODES),--episodes $($(1)_EPISODES),--quality $(2)) $(if $(MAX_ROWS),--max-rows $(MAX_ROWS))
 
@@ -62,25 +70,29 @@ split_args = $(if $($(1)_EPISODES),--episodes $($(1)_EPISODES),--quality $(2)) $
 all: $(POLICY:.pt=.eval.json)
 
 $(E)/data.h5:
-	$(MOOD) collect --env $(ENV_ID) --episodes $(COLLECT_EPISODES) --seed 0 -q -o $@
+	$(MOOD) collect --env $(ENV_ID) --episodes $(COLLECT_EPISODES) --seed $(R) -q -o $@
 $(E)/low.h5: $(E)/data.h5
-	$(MOOD) split $< $(call split_args,LOW,low) --seed 0 -o $@
+	$(MOOD) split $< $(call split_args,LOW,low) --seed $(R) -o $@
 $(E)/medium.h5: $(E)/data.h5
-	$(MOOD) split $< $(call split_args,MEDIUM,medium) --seed 0 -o $@
+	$(MOOD) split $< $(call split_args,MEDIUM,medium) --seed $(R) -o $@
 $(E)/models/flow-crl-%.pt: $(E)/%.h5
-	$(MOOD) fit-flow $< --graph $(GRAPH) --epochs $(FLOW_EPOCHS) --resume -q -o $@
+	$(MOOD) fit-flow $< --graph $(GRAPH) --target $(FLOW_TARGET) --epochs $(FLOW_EPOCHS) --seed $(R) --resume -q -o $@
 $(E)/models/flow-rl-%.pt: $(E)/%.h5
-	$(MOOD) fit-flow $< --no-graph --epochs $(FLOW_EPOCHS) --resume -q -o $@
+	$(MOOD) fit-flow $< --no-graph --target $(FLOW_TARGET) --epochs $(FLOW_EPOCHS) --seed $(R) --resume -q -o $@
+# fit-mapper's options after the model's: budget, the other split's one-step errors, the replicate's seed
+MAPPER_ARGS = --epochs $(MAPPER_EPOCHS) --test $(E)/$(OTHER).h5 --seed $(R) --resume -q -o $@
 $(E)/models/world-crl-%.pt: $(E)/%.h5 $(E)/models/flow-crl-%.pt $(E)/low.h5 $(E)/medium.h5
-	$(MOOD) fit-mapper $< --flow $(word 2,$^) --epochs $(MAPPER_EPOCHS) --test $(E)/$(OTHER).h5 --resume -q -o $@
+	$(MOOD) fit-mapper $< --flow $(word 2,$^) --logp-quantile $(LOGP_QUANTILE) $(MAPPER_ARGS)
 $(E)/models/world-rl-%.pt: $(E)/%.h5 $(E)/models/flow-rl-%.pt $(E)/low.h5 $(E)/medium.h5
-	$(MOOD) fit-mapper $< --flow $(word 2,$^) --epochs $(MAPPER_EPOCHS) --test $(E)/$(OTHER).h5 --resume -q -o $@
+	$(MOOD) fit-mapper $< --flow $(word 2,$^) --logp-quantile $(LOGP_QUANTILE) $(MAPPER_ARGS)
+$(E)/models/world-mlp-next-%.pt: $(E)/%.h5 $(E)/low.h5 $(E)/medium.h5
+	$(MOOD) fit-mapper $< --kind mlp --target next $(MAPPER_ARGS)
 $(E)/models/world-mlp-%.pt: $(E)/%.h5 $(E)/low.h5 $(E)/medium.h5
-	$(MOOD) fit-mapper $< --kind mlp --epochs $(MAPPER_EPOCHS) --test $(E)/$(OTHER).h5 --resume -q -o $@
+	$(MOOD) fit-mapper $< --kind mlp --target delta $(MAPPER_ARGS)
 $(E)/models/world-mopo-%.pt: $(E)/%.h5 $(E)/low.h5 $(E)/medium.h5
-	$(MOOD) fit-mapper $< --kind mopo --epochs $(MAPPER_EPOCHS) --test $(E)/$(OTHER).h5 --resume -q -o $@
+	$(MOOD) fit-mapper $< --kind mopo --mopo-penalty $(MOPO_PENALTY) $(MAPPER_ARGS)
 $(POLICY): $(E)/models/world-$(WORLD)-$(QUALITY).pt
-	$(MOOD) train-policy --world $< --algo $(ALGO) --episodes $(EPISODES) --seed $(SEED) --setting $(SETTING) --resume -q -o $@
+	$(MOOD) train-policy --world $< --algo $(ALGO) --episodes $(EPISODES) --seed $(R) --setting $(SETTING) $(OOD) --eval-every $(EVAL_EVERY) --eval-episodes $(EVAL_EPISODES) --resume -q -o $@
 $(POLICY:.pt=.eval.json): $(POLICY)
 	$(MOOD) evaluate $< --episodes $(EVALUATE_EPISODES) --json $@
 

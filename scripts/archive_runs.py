@@ -2,8 +2,9 @@
 
 For every finished stage (a folder with ``result.json``: policy runs, flows, worlds) the text files
 ``config.yaml``, ``metrics.csv``, ``result.json`` and ``log.txt`` are copied to the same relative
-path; for every split ``ENV/{low,medium}.h5`` its top-10% episode return goes to ``ENV/splits.json``
-(a split the source lacks keeps the entry an earlier archive wrote).
+path; for every split ``ENV/{low,medium}.h5`` (or a replicate's, ``ENV/rR/{low,medium}.h5``) its top-10%
+episode return goes to ``splits.json`` beside it (a split the source lacks keeps the entry an earlier
+archive wrote).
 ``mood report --grid DEST`` then draws the same figure and table as on the source folder (it reads
 ``splits.json`` where the data sets are absent), so results measured on different machines or days
 can be committed, merged and reported together. Unfinished stages are skipped; an existing
@@ -21,11 +22,18 @@ from pathlib import Path
 from mood_cli.core.artifacts import atomic_write, copy_file
 from mood_cli.core.errors import exit_code
 from mood_cli.data.datasets import load_dataset
-from mood_cli.stages.report import read_json_object
+from mood_cli.stages.report import REPLICATE, read_json_object
 
-__all__ = ["archive", "LOGS"]
+__all__ = ["archive", "split_folders", "LOGS"]
 
 LOGS = ("config.yaml", "metrics.csv", "result.json", "log.txt")
+
+
+def split_folders(src: Path) -> list[Path]:
+    """The folders that may hold splits: every env's (``ENV/``) and every replicate's (``ENV/rR/``)."""
+    envs = sorted(p for p in src.iterdir() if p.is_dir())
+    return [f for env in envs for f in (env, *sorted(r for r in env.iterdir() if r.is_dir()
+                                                       and REPLICATE.fullmatch(r.name)))]
 
 
 def archive(src: str | Path, dest: str | Path) -> list[str]:
@@ -36,9 +44,9 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
     if dest.resolve().is_relative_to(src.resolve()):
         raise ValueError(f"{dest} is inside {src}: archive to a folder outside the experiment")
     # read every split first: a damaged data set stops the archive before anything is written
-    splits = {env.name: {q: {"top10_return": load_dataset(env / f"{q}.h5").top_return(0.1)}
-                         for q in ("low", "medium") if (env / f"{q}.h5").is_file()}
-              for env in sorted(p for p in src.iterdir() if p.is_dir())}
+    splits = {folder.relative_to(src).as_posix(): {
+        q: {"top10_return": load_dataset(folder / f"{q}.h5").top_return(0.1)}
+        for q in ("low", "medium") if (folder / f"{q}.h5").is_file()} for folder in split_folders(src)}
     for env, kept in splits.items():  # an earlier archive's entries stay unless this root measures them again
         earlier = dest / env / "splits.json"
         if kept and earlier.is_file():

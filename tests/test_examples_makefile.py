@@ -1,5 +1,6 @@
-"""examples/Makefile: one env and one method chained from data to evaluation with workflow/config.yaml's
-budgets, and the grid OOD experiment as one command at a tiny budget that a rerun does not rebuild."""
+"""examples/Makefile: one env, one method and one replicate chained from data to evaluation with
+workflow/config.yaml's budgets and method options, and the grid OOD experiment as one command at a tiny budget
+that a rerun does not rebuild."""
 
 import os
 import shutil
@@ -31,10 +32,23 @@ def test_one_chain_builds_data_splits_flow_world_policy_then_evaluates(tmp_path)
     cmds = commands("PRESET=fast", f"ROOT={tmp_path}", "ENV=Hopper", "SETTING=ppo-low")
     assert [c.split()[1] for c in cmds] == ["collect", "split", "fit-flow", "split", "fit-mapper", "train-policy",
                                             "evaluate"]
-    assert cmds[-1] == (f"mood evaluate {tmp_path}/Hopper/ppo-low/MOOD-CRL/seed0.pt --episodes 20 "
-                        f"--json {tmp_path}/Hopper/ppo-low/MOOD-CRL/seed0.eval.json")  # the workflow's path
-    assert "--graph graphs/hopper.yaml --epochs 100" in cmds[2] and "--algo ppo --episodes 1500" in cmds[5]
+    assert cmds[-1] == (f"mood evaluate {tmp_path}/Hopper/r0/ppo-low/MOOD-CRL/seed0.pt --episodes 20 "
+                        f"--json {tmp_path}/Hopper/r0/ppo-low/MOOD-CRL/seed0.eval.json")  # the workflow's path
+    assert "--graph graphs/hopper.yaml --target delta --epochs 100 --seed 0" in cmds[2]
+    assert "--algo ppo --episodes 1500 --seed 0" in cmds[5]
+    assert "--ood-cut terminal --ood-score tuple --eval-every 100 --eval-episodes 20" in cmds[5]
     assert all("--resume" in c for c in cmds if c.split()[1] in ("fit-flow", "fit-mapper", "train-policy"))
+
+
+@pytest.mark.parametrize("var", ["REPLICATE", "SEED"])
+def test_replicate_r_collects_its_own_data_and_seeds_every_stage_with_r(tmp_path, var):
+    cmds = commands("PRESET=tiny", f"ROOT={tmp_path}", "METHOD=MLP", f"{var}=2")
+    assert cmds[0] == (f"mood collect --env InvertedPendulum-v5 --episodes 150 --seed 2 -q "
+                       f"-o {tmp_path}/InvertedPendulum/r2/data.h5")
+    assert all("--seed 2 " in c and f"{tmp_path}/InvertedPendulum/r2/" in c for c in cmds if c.split()[1] != "evaluate")
+    assert "--kind mlp --target delta" in cmds[3] and cmds[-1].startswith(
+        f"mood evaluate {tmp_path}/InvertedPendulum/r2/reinforce-low/MLP/seed2.pt ")
+    assert "--kind mlp --target next" in commands("PRESET=tiny", f"ROOT={tmp_path}", "METHOD=MLP", "MLP_TARGET=next")[3]
 
 
 @pytest.mark.parametrize("preset", ["paper", "fast", "tiny"])
@@ -44,10 +58,13 @@ def test_the_budgets_are_the_presets_of_the_workflow_config(tmp_path, preset):
     assert f"--episodes {b['collect_episodes']} --seed 0" in cmds[0]
     low = f"--episodes {b['low_episodes']}" if b["low_episodes"] else "--quality low"
     rows = f" --max-rows {b['max_rows']}" if b["max_rows"] else ""
-    assert any(f"{low}{rows} --seed 0 -o {tmp_path}/InvertedPendulum/low.h5" in " ".join(c.split()) for c in cmds)
-    assert f"--no-graph --epochs {b['flow_epochs']} " in cmds[2]
-    assert f"--epochs {b['mapper_epochs']} --test {tmp_path}/InvertedPendulum/low.h5" in cmds[4]
+    assert any(f"{low}{rows} --seed 0 -o {tmp_path}/InvertedPendulum/r0/low.h5" in " ".join(c.split()) for c in cmds)
+    assert f"--no-graph --target {b['flow_target']} --epochs {b['flow_epochs']} " in cmds[2]
+    assert f"--logp-quantile {b['logp_quantile']} --epochs {b['mapper_epochs']} --test " \
+           f"{tmp_path}/InvertedPendulum/r0/low.h5" in cmds[4]
     assert f"--algo reinforce --episodes {b['reinforce_episodes']} " in cmds[5]
+    assert f"--eval-every {b['eval_every']} --eval-episodes {b['eval_episodes']} " in cmds[5]
+    assert b["eval_episodes"] >= 20  # every evaluation of the final score has at least 20 episodes
     assert f"--episodes {b['evaluate_episodes']} --json" in cmds[6]
     assert f"--epochs {b['flow_epochs'] + 1} " in commands(f"PRESET={preset}", f"ROOT={tmp_path}", "METHOD=MOOD-RL",
                                                            f"FLOW_EPOCHS={b['flow_epochs'] + 1}")[2]
@@ -56,7 +73,8 @@ def test_the_budgets_are_the_presets_of_the_workflow_config(tmp_path, preset):
 def test_an_unknown_preset_env_or_method_stops_with_one_message():
     for arg, message in [("PRESET=slow", "cannot read PRESET 'slow'"), ("ENV=Ant", "ENV 'Ant'"),
                          ("METHOD=Online", "METHOD must be MOOD-CRL, MOOD-RL, MOPO or MLP"),
-                         ("SETTING=ppo", "SETTING must be ALGO-QUALITY")]:
+                         ("SETTING=ppo", "SETTING must be ALGO-QUALITY"),
+                         ("REPLICATE=one", "REPLICATE must be a whole number")]:
         out = make("-n", f"PYTHON={sys.executable}", arg)
         assert out.returncode != 0 and message in out.stderr, out.stderr
 

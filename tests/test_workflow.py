@@ -1,6 +1,8 @@
-"""workflow/Snakefile: the paper's grid as jobs (a dry run counts them), a tiny grid run to its report through
-Snakemake's generic cluster executor with every job a separate background process (tests/cluster/), reruns
-that skip what is finished, and a killed training job that continues from its run folder."""
+"""workflow/Snakefile: the paper's grid as jobs (a dry run counts them), independent replicates (each its own
+data set, models and policies, under its own folder), the worlds and their accuracy as targets of their own, a
+tiny grid run to its report through Snakemake's generic cluster executor with every job a separate background
+process (tests/cluster/), reruns that skip what is finished, and a killed training job that continues from its
+run folder."""
 
 import csv
 import os
@@ -20,9 +22,9 @@ pytest.importorskip("snakemake_executor_plugin_cluster_generic")
 
 SNAKEFILE = ROOT / "workflow" / "Snakefile"
 CLUSTER = ROOT / "tests" / "cluster"
-# One env, one setting, one seed, and a rule of each kind: a flow world, an MLP world, Online, OptiDICE.
+# One env, one setting, one replicate, and a rule of each kind: a flow world, an MLP world, Online, OptiDICE.
 TINY = ["preset=tiny", "envs=[InvertedPendulum]", "settings=[reinforce-low]",
-        "methods=[Online,MOOD-CRL,MLP,OptiDICE]", "seeds=[0]"]
+        "methods=[Online,MOOD-CRL,MLP,OptiDICE]", "replicates=[0]"]
 
 
 def snakemake(*args: str, cwd: Path, config: list[str], **kw) -> subprocess.CompletedProcess:
@@ -38,22 +40,78 @@ def job_stats(out: str) -> dict[str, int]:
     return {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M) if m[1] != "total"}
 
 
+def shell_commands(out: str) -> list[str]:
+    """The mood commands of a dry run's output."""
+    return [line.removeprefix("Shell command: ") for line in out.splitlines() if "--threads 1" in line]
+
+
 def test_dry_run_of_the_paper_grid_over_four_envs_counts_the_jobs_per_rule(tmp_path):
     out = snakemake("-n", cwd=tmp_path, config=["preset=paper"])
     assert out.returncode == 0, out.stdout + out.stderr
-    # per env: 1 collect, 2 splits, 4 flows (crl, rl x low, medium), 8 worlds (4 kinds x 2);
-    # per env and seed: 12 runs in worlds (3 settings x 4 methods), 2 Online (reinforce, ppo), 2 OptiDICE
-    assert job_stats(out.stdout) == {"collect": 4, "split": 8, "fit_flow": 16, "fit_mapper": 32, "train_policy": 144,
+    # per env and replicate (3): 1 collect, 2 splits, 4 flows (crl, rl x low, medium), 8 worlds (4 kinds x 2),
+    # 12 runs in worlds (3 settings x 4 methods), 2 Online (reinforce, ppo), 2 OptiDICE
+    assert job_stats(out.stdout) == {"collect": 12, "split": 24, "fit_flow": 48, "fit_mapper": 96, "train_policy": 144,
                                      "train_online": 24, "train_optidice": 24, "report": 1, "all": 1}
-    cmds = [line.removeprefix("Shell command: ") for line in out.stdout.splitlines() if "--threads 1" in line]
-    assert len(cmds) == 253
-    assert sum("collect --env HalfCheetah-v5 --episodes 3000 --seed 0" in c for c in cmds) == 1
+    cmds = shell_commands(out.stdout)
+    assert len(cmds) == 373
+    assert sorted(c.split(" --seed ")[1].split()[0] for c in cmds if "collect --env HalfCheetah-v5 --episodes 3000 "
+                  in c) == ["0", "1", "2"]
     training = [c for c in cmds if re.search(r" (fit-flow|fit-mapper|train-policy) ", c)]
-    assert len(training) == 240 and all(" --resume " in c for c in training)
-    assert sum("--epochs 2000" in c for c in training) == 16 and sum("--epochs 1000" in c for c in training) == 32
+    assert len(training) == 336 and all(" --resume " in c for c in training)
+    assert sum("--epochs 2000" in c for c in training) == 48 and sum("--epochs 1000" in c for c in training) == 96
     assert sum("--algo reinforce --episodes 5000" in c for c in training) == 60
-    assert sum("--algo optidice --data runs/paper/Hopper/medium.h5 --episodes 3000" in c for c in training) == 3
+    assert sum("--algo optidice --data runs/paper/Hopper/r1/medium.h5 --episodes 3000 --alpha 0.1 --seed 1 " in c
+               for c in training) == 1
+    # the preset's method options and evaluations reach every command they apply to
+    policies = [c for c in training if " train-policy " in c]
+    assert all("--eval-every 100 --eval-episodes 20" in c for c in policies)
+    assert sum("--ood-cut terminal --ood-score tuple" in c for c in policies) == 72  # MOOD-CRL and MOOD-RL
+    assert sum("--logp-quantile 0.01" in c for c in training) == 48  # the flow worlds
+    assert sum("--target delta" in c for c in training) == 72  # the flows and the MLP worlds
     assert [c.split(" 1 ", 1)[1] for c in cmds if " report " in c] == ["report --grid runs/paper -o runs/paper/report"]
+
+
+def test_each_replicate_has_its_own_data_models_and_policy_seed(tmp_path):
+    out = snakemake("-n", cwd=tmp_path, config=[*TINY[:-1], "replicates=[0,1]"])
+    assert out.returncode == 0, out.stdout + out.stderr
+    cmds = shell_commands(out.stdout)
+    collects = sorted(c for c in cmds if " collect " in c)
+    assert [c.split("--episodes 150 ", 1)[1] for c in collects] == [
+        "--seed 0 -q -o runs/tiny/InvertedPendulum/r0/data.h5", "--seed 1 -q -o runs/tiny/InvertedPendulum/r1/data.h5"]
+    # every stage of replicate R reads and writes only R's folder, with --seed R
+    for c in cmds:
+        if " report " in c:
+            continue
+        folders = set(re.findall(r"runs/tiny/InvertedPendulum/r(\d)/", c))
+        assert len(folders) == 1 and f"--seed {folders.pop()} " in c, c
+    outputs = [c.rsplit(" -o ", 1)[1] for c in cmds if " -o " in c]
+    assert len(outputs) == len(set(outputs)) == 21  # 10 per replicate (the cluster test's 11 but the report) + report
+    assert "runs/tiny/InvertedPendulum/r1/reinforce-low/MOOD-CRL/seed1.pt" in outputs
+    assert "runs/tiny/InvertedPendulum/r1/online-reinforce/seed1.pt" in outputs
+    refused = snakemake("-n", cwd=tmp_path, config=[*TINY[:-1], "seeds=[0]"])
+    assert refused.returncode != 0 and "config seeds: replaced by replicates" in refused.stdout + refused.stderr
+
+
+def test_the_worlds_and_their_accuracy_are_targets_without_policy_runs(tmp_path):
+    out = snakemake("-n", "eval_model", cwd=tmp_path, config=["preset=fast", "envs=[InvertedPendulum,Walker2d]",
+                                                                "replicates=[0,1]"])
+    assert out.returncode == 0, out.stdout + out.stderr
+    # low -> medium on both envs, medium -> low on InvertedPendulum only (config eval_model_medium), per replicate;
+    # the five world kinds on each of those splits; the scoring sets are the subsampled splits' episodes whole
+    assert job_stats(out.stdout) == {"collect": 4, "split": 8, "episodes_split": 8, "fit_flow": 12, "fit_mapper": 30,
+                                     "model_accuracy": 6, "eval_model": 1}
+    evals = [c for c in shell_commands(out.stdout) if " eval-model " in c]
+    r1 = "runs/fast/InvertedPendulum/r1"
+    assert (f"eval-model MOOD-CRL={r1}/models/world-crl-medium.pt MOOD-RL={r1}/models/world-rl-medium.pt "
+            f"MLP={r1}/models/world-mlp-medium.pt MLP-next={r1}/models/world-mlp-next-medium.pt "
+            f"MOPO={r1}/models/world-mopo-medium.pt --data {r1}/medium-episodes.h5 --other {r1}/low-episodes.h5 "
+            f"--horizons 1,5,10,25,50 --starts 500 --seed 1 --device cpu --json {r1}/eval-medium.json "
+            f"-o {r1}/eval-medium") in [c.split(" 1 ", 1)[1] for c in evals]
+    fits = [c for c in shell_commands(out.stdout) if " fit-mapper " in c]
+    assert sum("--kind mlp --target next" in c for c in fits) == 6 and not any("train-policy" in c
+                                                                               for c in out.stdout.splitlines())
+    worlds = snakemake("-n", "worlds", cwd=tmp_path, config=TINY)
+    assert worlds.returncode == 0 and "train_policy" not in worlds.stdout and "fit_mapper" in worlds.stdout
 
 
 def test_the_slurm_profile_submits_with_the_account_and_partition_given(tmp_path):
@@ -85,14 +143,16 @@ def test_a_tiny_grid_runs_to_its_report_through_the_cluster_executor_and_a_rerun
     assert all((jobs / j / "exit").read_text().strip() == "0" for j in submitted)
     assert len({(jobs / j / "pid").read_text() for j in submitted}) == 11
 
-    grid = tmp_path / "runs" / "tiny" / "InvertedPendulum"
+    grid = tmp_path / "runs" / "tiny" / "InvertedPendulum" / "r0"
     for stage in ["data", "models/flow-crl-low", "models/world-crl-low", "models/world-mlp-low",
                   "reinforce-low/MOOD-CRL/seed0", "reinforce-low/MLP/seed0", "online-reinforce/seed0",
                   "optidice-low/seed0"]:
         assert (grid / stage / "result.json").is_file(), stage
     with open(tmp_path / "runs" / "tiny" / "report" / "runs.csv", newline="") as f:
-        methods = sorted(row["method"] for row in csv.DictReader(f))
-    assert methods == ["MLP", "MOOD-CRL", "Online", "OptiDICE"]
+        runs = list(csv.DictReader(f))
+    assert sorted(row["method"] for row in runs) == ["MLP", "MOOD-CRL", "Online", "OptiDICE"]
+    assert {row["replicate"] for row in runs} == {"0"} and all(row["last_return"] for row in runs)
+    assert "over replicates" in (tmp_path / "runs" / "tiny" / "report" / "results.md").read_text()
     assert (tmp_path / "runs" / "tiny" / "report" / "figure.png").stat().st_size > 0
 
     again = snakemake("-n", cwd=tmp_path, config=TINY)
@@ -116,7 +176,7 @@ def fit_flow_processes(marker: str) -> list[int]:
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the running stage in /proc")
 def test_a_killed_training_job_keeps_its_run_folder_and_the_next_run_resumes_it(tmp_path):
     config = [*TINY, f"root={tmp_path / 'grid'}", "flow_epochs=400"]
-    target = str(tmp_path / "grid" / "InvertedPendulum" / "models" / "flow-crl-low.pt")
+    target = str(tmp_path / "grid" / "InvertedPendulum" / "r0" / "models" / "flow-crl-low.pt")
     run_dir = Path(target.removesuffix(".pt"))
     first = subprocess.Popen([sys.executable, "-m", "snakemake", "-s", str(SNAKEFILE), "--cores", "1", target,
                               "--config", *config], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

@@ -97,8 +97,9 @@ def fit_mapper(cfg: FitMapperConfig, res: Any) -> None:
 @config_command(app, "train-policy", TrainPolicyConfig, run="mood_cli.stages.train_policy:run_train_policy")
 def train_policy(cfg: TrainPolicyConfig, res: Any) -> None:
     """Train a policy inside a world model, online in the real env, or with OptiDICE from the data."""
-    console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:z.1f} "
-                  f"+- {res.final_real_se:z.1f} (best {res.best_real_return:z.1f})")
+    console.print(f"wrote {res.output}: {res.method} final real return {res.final_return:z.1f} (mean of the last "
+                  f"3 evaluations; the last {res.last_return:z.1f} +- {res.final_real_se:z.1f}, "
+                  f"best {res.best_real_return:z.1f})")
 
 
 @config_command(app, "evaluate", EvaluateConfig, run="mood_cli.stages.evaluate:run_evaluate")

@@ -6,6 +6,8 @@
 >>> means.add({"loss": 1.0}); means.add({"loss": 3.0})
 >>> means.pop(), means.pop()
 ({'loss': 2.0}, {'loss': nan})
+>>> final_score([(0, 5.0), (100, 10.0), (200, 20.0), (300, 30.0), (400, 70.0)])
+40.0
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 
-__all__ = ["mean_se", "WindowMeans"]
+__all__ = ["mean_se", "WindowMeans", "final_score", "FINAL_EVALS"]
+
+FINAL_EVALS = 3  # a policy run's final score: the mean return of its last this many evaluations
 
 
 def mean_se(xs: Sequence[float]) -> tuple[float, float]:
@@ -22,6 +26,21 @@ def mean_se(xs: Sequence[float]) -> tuple[float, float]:
     if len(xs) < 2:
         return m, 0.0
     return m, math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
+
+
+def final_score(curve: Sequence[tuple[int, float]], last: int = FINAL_EVALS) -> float:
+    """A policy run's final score: the mean return of the last ``last`` evaluations of its curve
+    [(training episodes, real return)], or of all of them where it has fewer. The evaluation at episode 0
+    (the untrained policy) counts only where it is the only one.
+
+    >>> final_score([(0, 5.0), (20, 9.0)]), final_score([(0, 5.0)])
+    (9.0, 5.0)
+    """
+    if not curve:
+        raise ValueError("a training curve without evaluations has no final score")
+    trained = [r for episodes, r in curve if episodes > 0] or [curve[-1][1]]
+    tail = trained[-last:]
+    return sum(tail) / len(tail)
 
 
 class WindowMeans:

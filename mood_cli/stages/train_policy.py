@@ -11,7 +11,8 @@ log p(a | s); ``cut_transition``: log p(s', r | s, a); a cut can count under sev
 x-axis. Each row also holds the agent's statistics (``agent.stat_keys``: PPO's losses, entropy,
 approximate KL, clip fraction and explained variance; REINFORCE's loss and baseline; OptiDICE's
 losses and weights), averaged over the updates since the last row. The policy checkpoint holds
-everything the policy needs to act.
+everything the policy needs to act. ``result.json`` holds the run's final score, ``final_return`` (the mean
+of its last 3 evaluations, :func:`~mood_cli.core.stats.final_score`), beside ``last_return`` (the last one).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from mood_cli.core.config import check_applicable, overrides
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.core.stage import StageRun
-from mood_cli.core.stats import WindowMeans
+from mood_cli.core.stats import WindowMeans, final_score
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch
@@ -53,6 +54,8 @@ class TrainPolicyResult:
     final_real_se: float
     best_real_return: float
     method: str
+    final_return: float  # the mean of the last 3 evaluations (the final score reports use)
+    last_return: float  # the last evaluation alone (= final_real_return)
 
 
 def method_label(world_blob: dict | None, algo: str) -> str:
@@ -196,13 +199,13 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     history = _train(cfg, run, agent, train_env, device, {
         "method": method, "env_id": env_id, "logp_threshold_used": threshold, "algo_config": asdict(agent.config)})
     policy = agent.policy.to("cpu")
-    final = history[-1]
+    final, score = history[-1], final_score([(h[0], h[1]) for h in history])
     ckpt = {**policy.to_checkpoint(), "env_id": env_id, "algo": cfg.algo, "method": method,
-            "final_eval": {"episodes": final[0], "mean": final[1], "se": final[2]},
+            "final_eval": {"episodes": final[0], "mean": final[1], "se": final[2], "final_return": score},
             "provenance": provenance("train-policy", asdict(cfg),
                                      {k: v for k, v in (("world", cfg.world), ("data", cfg.data)) if v})}
     save_checkpoint(out, "policy", ckpt)
-    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in history), method)
+    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in history), method, score, final[1])
     run.finish(res)
     return res
 
