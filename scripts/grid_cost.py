@@ -1,5 +1,7 @@
 """What a grid of runs cost: single-thread hours per env and stage, measured from the run folders.
 
+The env is a run folder's first level under the root, so a workflow's replicates (``ENV/rR/...``) add up
+under their env.
 Each finished stage's run folder holds ``config.yaml`` (its budget) and ``result.json`` (its
 ``wall_s``); unfinished ones have no ``result.json`` and are left out. A run resumed with an older
 mood restarted its clock; its segments are added up (see :func:`wall_s`). ``--scale-to paper`` also
@@ -24,7 +26,8 @@ import yaml
 
 CONFIG = Path(__file__).resolve().parent.parent / "workflow" / "config.yaml"
 # stage -> the preset key holding its budget (epochs or episodes); collect is not scaled
-BUDGET_KEYS = {"flow": "flow_epochs", "mapper": "mapper_epochs", "mlp": "mapper_epochs", "mopo": "mapper_epochs",
+BUDGET_KEYS = {"flow": "flow_epochs", "mapper": "mapper_epochs", "mlp": "mapper_epochs", "mlp-next": "mapper_epochs",
+               "mopo": "mapper_epochs",
                "reinforce": "reinforce_episodes", "ppo": "ppo_episodes", "online-reinforce": "reinforce_episodes",
                "online-ppo": "ppo_episodes", "optidice": "optidice_episodes"}
 
@@ -38,17 +41,20 @@ def preset_budgets(preset: str, config: Path = CONFIG) -> dict[str, int]:
 
 
 def stage_of(cfg: dict) -> tuple[str, int | None]:
-    """(stage, budget) of a run folder's config: the stage name and its epochs or episodes."""
+    """(stage, budget) of a run folder's config: the stage name and its epochs or episodes (None: not scaled)."""
     if "exhaustive" in cfg:
         return "collect", None
+    if "horizons" in cfg and "worlds" in cfg:
+        return "eval-model", None
     if "transforms" in cfg:
         return "flow", cfg["epochs"]
     if cfg.get("kind") in ("flow", "mlp", "mopo"):
-        return ("mapper" if cfg["kind"] == "flow" else cfg["kind"]), cfg["epochs"]
+        kind = "mlp-next" if cfg["kind"] == "mlp" and cfg.get("target") == "next" else cfg["kind"]
+        return ("mapper" if kind == "flow" else kind), cfg["epochs"]
     if "algo" in cfg:
         algo = cfg["algo"]
         return (algo if algo == "optidice" or not cfg.get("env") else f"online-{algo}"), cfg["episodes"]
-    raise ValueError("not a collect, fit-flow, fit-mapper or train-policy run")
+    raise ValueError("not a collect, fit-flow, fit-mapper, eval-model or train-policy run")
 
 
 RESUMED = re.compile(r"^\[\s*([\d.]+)s\] resumed after (?:epoch (\d+)|(\d+) episodes)$")

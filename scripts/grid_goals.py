@@ -1,7 +1,8 @@
 """Which of the grid's per-cell goals MOOD-CRL meets, read from `mood report --grid`'s results.csv.
 
 The goals (docs/results.md): MOOD-CRL's final return at or above the paper's MOOD-CRL, at least 0.9x Online at
-the same budget, and above MOPO, MLP and OptiDICE. Comparisons are of means over seeds.
+the same budget, and above MOPO, MLP and OptiDICE. Comparisons are of the cells' means of the runs' final scores
+(over replicates, or over policy seeds in a folder without replicates).
 
     python scripts/grid_goals.py runs/fast/report/results.csv
 """

@@ -59,6 +59,26 @@ def test_stages_are_summed_and_scaled_by_the_workflow_configs_budgets(tmp_path, 
     assert "| Hopper | **all** | 7 | **0.54** | **3.8** |" in out
 
 
+def test_replicates_add_up_under_their_env_with_the_accuracy_runs(tmp_path, capsys):
+    """The workflow's layout: ENV/rR/... per replicate, the MLP-next worlds and eval-model's run folders."""
+    root = tmp_path / "fast"
+    for r in (0, 1):
+        rep = root / "InvertedPendulum" / f"r{r}"
+        run_folder(rep / "models" / "flow-crl-low", {"transforms": 5, "epochs": 100}, 100.0)
+        run_folder(rep / "models" / "world-mlp-next-low", {"kind": "mlp", "target": "next", "epochs": 50}, 50.0)
+        run_folder(rep / "eval-low_run", {"worlds": ["MLP=w.pt"], "horizons": [1, 5], "data": "low.h5"}, 30.0)
+        run_folder(rep / "reinforce-low" / "MOOD-CRL" / f"seed{r}", {"algo": "reinforce", "env": None,
+                                                                    "episodes": 1000}, 200.0)
+    table = grid_cost.cost(str(root))
+    assert list(table) == ["InvertedPendulum"]
+    assert {k: [s for s, _ in v] for k, v in table["InvertedPendulum"].items()} == {
+        "flow": [100.0, 100.0], "mlp-next": [50.0, 50.0], "eval-model": [30.0, 30.0], "reinforce": [200.0, 200.0]}
+    grid_cost.main([str(root), "--scale-to", "paper"])
+    out = capsys.readouterr().out
+    assert "| InvertedPendulum | eval-model | 2 | 0.02 | 0.0 |" in out  # not scaled: no budget
+    assert "| InvertedPendulum | mlp-next | 2 | 0.03 | 0.6 |" in out  # 100 s at 50 epochs -> 2000 s at 1000
+
+
 def test_bad_input_is_one_line_and_exit_2(tmp_path):
     root = grid(tmp_path)
     (tmp_path / "empty").mkdir()
