@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from .conftest import ROOT
 
@@ -153,10 +154,31 @@ def test_a_tiny_grid_runs_to_its_report_through_the_cluster_executor_and_a_rerun
     assert sorted(row["method"] for row in runs) == ["MLP", "MOOD-CRL", "Online", "OptiDICE"]
     assert {row["replicate"] for row in runs} == {"0"} and all(row["last_return"] for row in runs)
     assert "over replicates" in (tmp_path / "runs" / "tiny" / "report" / "results.md").read_text()
+    # the preset's method options are in the run folders' saved configs
+    policy = yaml.safe_load((grid / "reinforce-low" / "MOOD-CRL" / "seed0" / "config.yaml").read_text())
+    assert (policy["ood_cut"], policy["ood_score"], policy["eval_every"], policy["eval_episodes"]) == (
+        "terminal", "tuple", 100, 20)
+    world = yaml.safe_load((grid / "models" / "world-crl-low" / "config.yaml").read_text())
+    flow = yaml.safe_load((grid / "models" / "flow-crl-low" / "config.yaml").read_text())
+    assert (world["logp_quantile"], world["seed"], flow["target"]) == (0.01, 0, "delta")
     assert (tmp_path / "runs" / "tiny" / "report" / "figure.png").stat().st_size > 0
 
     again = snakemake("-n", cwd=tmp_path, config=TINY)
     assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr
+
+
+@pytest.mark.slow
+def test_the_eval_model_target_fits_the_five_worlds_and_scores_them(tmp_path):
+    config = ["preset=tiny", "envs=[InvertedPendulum]", "replicates=[1]", "eval_model_medium=[]"]
+    run = snakemake("--cores", "2", "eval_model", cwd=tmp_path, config=config, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    rep = tmp_path / "runs" / "tiny" / "InvertedPendulum" / "r1"
+    with open(rep / "eval-low" / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["world"] for r in rows} == {"MOOD-CRL", "MOOD-RL", "MLP", "MLP-next", "MOPO"}
+    assert {r["split"] for r in rows} == {"train", "other"} and (rep / "eval-low.json").is_file()
+    assert not list(rep.glob("*/*/seed*.pt")) and not (rep / "eval-medium").exists()  # no policy, one direction
+    assert yaml.safe_load((rep / "data" / "config.yaml").read_text())["seed"] == 1  # replicate 1's own data
 
 
 def fit_flow_processes(marker: str) -> list[int]:
