@@ -1,6 +1,7 @@
 """The model-accuracy table of docs/model_accuracy.md from the runs of scripts/model_accuracy.sh.
 
     python scripts/model_accuracy.py runs/accuracy [--split other] [--horizons 1,5,10,25,50]
+    python scripts/model_accuracy.py runs/fast        # the workflow's eval_model target: its replicates ENV/rR/
     python scripts/model_accuracy.py DATA.h5 --factors WORLD.pt...
 
 For every env, direction (low -> medium, medium -> low) and world, the mean and the spread (min-max) over the
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import re
 import statistics
 import sys
 from collections import defaultdict
@@ -23,13 +25,18 @@ from pathlib import Path
 __all__ = ["collect_rows", "factor_shares", "main"]
 
 DIRECTIONS = {"low": "low -> medium", "medium": "medium -> low"}
+DATA_SEED = re.compile(r"(?:seed|r)(\d+)")  # scripts/model_accuracy.sh's ENV/seedS/, the workflow's ENV/rR/
 
 
 def collect_rows(root: Path, split: str) -> dict[tuple[str, str, str, int], list[tuple[int, float]]]:
-    """(env, direction, world, H) -> [(seed, s' MAE), ...] from every ``ENV/seedS/eval-Q/results.csv``."""
+    """(env, direction, world, H) -> [(seed, s' MAE), ...] from every ``ENV/seedS/eval-Q/results.csv`` (or a
+    workflow replicate's ``ENV/rS/eval-Q/results.csv``: replicate S collected its data with seed S)."""
     out: dict[tuple[str, str, str, int], list[tuple[int, float]]] = defaultdict(list)
-    for path in sorted(root.glob("*/seed*/eval-*/results.csv")):
-        env, seed, q = path.parts[-4], int(path.parts[-3][4:]), path.parts[-2][5:]
+    for path in sorted(root.glob("*/*/eval-*/results.csv")):
+        hit = DATA_SEED.fullmatch(path.parts[-3])
+        if hit is None:
+            continue
+        env, seed, q = path.parts[-4], int(hit[1]), path.parts[-2][5:]
         with open(path, newline="") as f:
             for r in csv.DictReader(f):
                 if r["split"] == split and r["measure"] == "open_loop":

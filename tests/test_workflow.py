@@ -5,6 +5,7 @@ process (tests/cluster/), reruns that skip what is finished, and a killed traini
 run folder."""
 
 import csv
+import importlib.util
 import os
 import re
 import signal
@@ -179,6 +180,12 @@ def test_the_eval_model_target_fits_the_five_worlds_and_scores_them(tmp_path):
     assert {r["split"] for r in rows} == {"train", "other"} and (rep / "eval-low.json").is_file()
     assert not list(rep.glob("*/*/seed*.pt")) and not (rep / "eval-medium").exists()  # no policy, one direction
     assert yaml.safe_load((rep / "data" / "config.yaml").read_text())["seed"] == 1  # replicate 1's own data
+    # scripts/model_accuracy.py tables the workflow's replicates as data seeds
+    spec = importlib.util.spec_from_file_location("model_accuracy", ROOT / "scripts" / "model_accuracy.py")
+    accuracy = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(accuracy)
+    table = accuracy.collect_rows(tmp_path / "runs" / "tiny", "other")
+    assert [seed for seed, _ in table[("InvertedPendulum", "low -> medium", "MOOD-CRL", 5)]] == [1]
 
 
 def fit_flow_processes(marker: str) -> list[int]:
