@@ -77,6 +77,7 @@ def test_grid_report_aggregates_over_replicates_and_reads_old_folders(ip_data, t
     m, se = mean_se(list(finals.values()))
     assert (cell["return"], cell["se"], cell["replicates"]) == (pytest.approx(m), pytest.approx(se), 3)
     assert f"{m:.0f} +- {se:.0f} (3)" in res.table_markdown and "over replicates" in res.table_markdown
+    assert "each run's mean over its last 3 evaluations of 2 seeded real-env episodes." in res.table_markdown
     assert "its own data set, splits, models and policy seed" in res.table_markdown
     tops = [load_dataset(root / "InvertedPendulum" / f"r{r}" / "low.h5").top_return(0.1) for r in range(3)]
     assert f"| {sum(tops) / 3:.0f} [paper 150] |" in res.table_markdown  # the mean of the replicates' tops
@@ -113,6 +114,8 @@ def test_grid_report_aggregates_over_replicates_and_reads_old_folders(ip_data, t
     cell = next(row for row in before.rows if row["setting"] == "ppo-low")
     assert cell["return"] == pytest.approx(mean_se(lasts)[0]) and cell["replicates"] == 0 and cell["seeds"] == 2
     assert "over policy seeds" in before.table_markdown and "variance only" in before.table_markdown
+    assert "each run's last evaluation of 2 seeded real-env episodes (these runs recorded only that" in \
+        before.table_markdown
 
 
 def test_the_replicate_is_the_first_rR_folder_below_the_root():

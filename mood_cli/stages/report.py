@@ -34,7 +34,7 @@ from mood_cli.stages.configs import ReportConfig
 
 __all__ = [
     "ReportConfig", "ReportResult", "finished", "read_run", "run_report", "run_grid_report", "read_json_object",
-    "run_any_report", "run_scores", "replicate_of",
+    "run_any_report", "run_scores", "replicate_of", "score_sentence",
 ]
 
 REPLICATE = re.compile(r"r(\d+)")  # a replicate's folder under its env: ROOT/<Env>/r<R>/
@@ -55,8 +55,8 @@ def finished(folder: str | Path) -> bool:
 
 
 def read_run(folder: str | Path) -> dict:
-    """A run folder's config, its real-return curve [(episodes, return)], its final score (``final``) and
-    last evaluation (``last``) (:func:`run_scores`)."""
+    """A run folder's config, its real-return curve [(episodes, return)], its final score (``final``), last
+    evaluation (``last``) and whether its summary recorded the final score (``scored``) (:func:`run_scores`)."""
     folder = Path(folder)
     cfg_path, met_path = folder / "config.yaml", folder / "metrics.csv"
     if not cfg_path.is_file() or not met_path.is_file():
@@ -68,23 +68,38 @@ def read_run(folder: str | Path) -> dict:
     if not rows or "real_return" not in rows[0]:
         raise MoodError(f"{met_path} has no real_return column: it is not a train-policy run")
     curve = [(int(r["episodes"]), float(r["real_return"])) for r in rows]
-    final, last = run_scores(folder, curve)
+    final, last, scored = run_scores(folder, curve)
     return {"folder": str(folder), "method": cfg.get("method", "?"), "algo": cfg.get("algo", "?"),
             "env": cfg.get("env_id", "?"), "seed": cfg.get("seed"), "curve": curve, "final": final, "last": last,
-            "eval_episodes": cfg.get("eval_episodes")}
+            "scored": scored, "eval_episodes": cfg.get("eval_episodes")}
 
 
-def run_scores(folder: Path, curve: list[tuple[int, float]]) -> tuple[float, float]:
-    """A run's final score and last evaluation: ``result.json``'s ``final_return`` and ``last_return``
-    (train-policy records both), or the curve's last point for either where the run has none of it (still
-    running, or finished under a mood that recorded only the last evaluation)."""
+def run_scores(folder: Path, curve: list[tuple[int, float]]) -> tuple[float, float, bool]:
+    """A run's final score, its last evaluation, and whether the first is recorded: ``result.json``'s
+    ``final_return`` and ``last_return`` (train-policy records both), or the curve's last point for either
+    where the run has none of it (still running, or finished under a mood that recorded only the last
+    evaluation)."""
     res = _result(folder) if finished(folder) else {}
     last = curve[-1][1]
 
-    def number(key: str) -> float:
+    def number(key: str) -> float | None:
         value = res.get(key)
-        return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else last
-    return number("final_return"), number("last_return")
+        return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+    final, recorded_last = number("final_return"), number("last_return")
+    return (last if final is None else final), (last if recorded_last is None else recorded_last), final is not None
+
+
+def score_sentence(runs: list[dict]) -> str:
+    """What a table's return is: the final score of :func:`run_scores`, saying so for the runs that recorded
+    only their last evaluation."""
+    evals = sorted({int(r["eval_episodes"]) for r in runs if isinstance(r.get("eval_episodes"), int)})
+    of = f" of {' / '.join(map(str, evals))} seeded real-env episodes" if evals else ""
+    older = sum(not r["scored"] for r in runs)
+    if runs and older == len(runs):
+        return (f"Final real return: each run's last evaluation{of} (these runs recorded only that, not the mean "
+                f"of the last {FINAL_EVALS}).")
+    tail = f", or its last evaluation for the {older} runs that recorded only that" if older else ""
+    return f"Final real return: each run's mean over its last {FINAL_EVALS} evaluations{of}{tail}."
 
 
 def replicate_of(relative: Path) -> int | None:
@@ -136,8 +151,8 @@ def run_report(cfg: ReportConfig) -> ReportResult:
         rows.append({"method": label, "return": m, "se": se, "last_return": last, "last_se": last_se,
                      "seeds": len(rs), "episodes": rs[0]["curve"][-1][0]})
     md = io.StringIO()
-    md.write(f"Final real return: each run's mean over its last {FINAL_EVALS} evaluations; mean and standard "
-             "error over the runs (seeds).\n\n")
+    md.write(score_sentence([r for r in runs if finished(r["folder"])]) + " Mean and standard error over the "
+             "runs (seeds).\n\n")
     md.write(f"| {env_id} | final real return | +- s.e. | seeds | training episodes |\n|---|---|---|---|---|\n")
     for r in rows:
         md.write(f"| {r['method']} | {r['return']:z.1f} | {r['se']:z.1f} | {r['seeds']} | {r['episodes']} |\n")
@@ -330,9 +345,7 @@ def _spread_caption(cells: dict) -> tuple[str, str, str]:
     variance the spread covers), and those units' name."""
     runs = {id(r): r for rs in cells.values() for r in rs}.values()
     replicated = [r for r in runs if r["replicate"] is not None]
-    evals = sorted({int(r["eval_episodes"]) for r in runs if isinstance(r.get("eval_episodes"), int)})
-    score = (f"Final real return: each run's mean over its last {FINAL_EVALS} evaluations"
-             + (f" of {' / '.join(map(str, evals))} seeded real-env episodes" if evals else "") + ".")
+    score = score_sentence(list(runs))
     if replicated and len(replicated) == len(runs):
         return score, ("Mean and standard error over replicates, each with its own data set, splits, models and "
                        "policy seed: the spread covers the data's, the model fits' and the policy's variance."), \
