@@ -243,7 +243,8 @@ def _columns(cfg: dict) -> list[str]:
 
 def run_grid_report(root: str, output: str) -> ReportResult:
     """The paper's figure (rows envs, columns settings, one colour per method) and table from an
-    experiment folder laid out by ``examples/Makefile`` (``ROOT/<Env>/...``, runs tagged ``--setting``)."""
+    experiment folder of the workflow or ``examples/Makefile`` (``ROOT/<Env>/r<R>/...``, or ``ROOT/<Env>/...``
+    without replicates; runs tagged ``--setting``)."""
     root_path = Path(root)
     if not root_path.is_dir():
         raise MoodError(f"experiment folder {root} does not exist: run examples/Makefile first")
