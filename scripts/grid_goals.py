@@ -1,7 +1,8 @@
 """Which of the grid's per-cell goals MOOD-CRL meets, read from `mood report --grid`'s results.csv.
 
 The goals (docs/results.md): MOOD-CRL's final return at or above the paper's MOOD-CRL, at least 0.9x Online at
-the same budget, and above MOPO, MLP and OptiDICE. Comparisons are of the cells' means of the runs' final scores
+the same budget, and above MOPO, MLP, OptiDICE and MOOD-RL. A goal whose method has no run in a cell is "-" (not
+assessed) rather than missed. Comparisons are of the cells' means of the runs' final scores
 (over replicates, or over policy seeds in a folder without replicates).
 
     python scripts/grid_goals.py runs/fast/report/results.csv
@@ -13,15 +14,15 @@ import csv
 import sys
 from collections import Counter
 
-BASELINES = ("MOPO", "MLP", "OptiDICE")
+BASELINES = ("MOPO", "MLP", "OptiDICE", "MOOD-RL")
 GOALS = ("paper", "0.9x Online", *(f"> {b}" for b in BASELINES))
 
 
 COLUMNS = {"env", "setting", "method", "return", "paper"}
 
 
-def goals(path: str) -> list[tuple[str, str, dict[str, bool]]]:
-    """One (env, setting, {goal: met}) per cell that has MOOD-CRL, Online and the three baselines.
+def goals(path: str) -> list[tuple[str, str, dict[str, bool | None]]]:
+    """One (env, setting, {goal: met}) per cell that has MOOD-CRL; ``None`` where the goal's method has no run.
 
     Raises ValueError, naming the fix, for a file that is missing or is not the report's CSV.
     """
@@ -40,12 +41,14 @@ def goals(path: str) -> list[tuple[str, str, dict[str, bool]]]:
                          "and pass DIR/results.csv") from None
     out = []
     for (env, setting), m in cells.items():
-        if not {"MOOD-CRL", "Online", *BASELINES} <= m.keys():
+        if "MOOD-CRL" not in m:
             continue
         crl = float(m["MOOD-CRL"]["return"])
         paper = m["MOOD-CRL"]["paper"]
-        met = {"paper": bool(paper) and crl >= float(paper), "0.9x Online": crl >= 0.9 * float(m["Online"]["return"])}
-        met.update({f"> {b}": crl > float(m[b]["return"]) for b in BASELINES})
+        met: dict[str, bool | None] = {
+            "paper": crl >= float(paper) if paper else None,
+            "0.9x Online": crl >= 0.9 * float(m["Online"]["return"]) if "Online" in m else None}
+        met.update({f"> {b}": crl > float(m[b]["return"]) if b in m else None for b in BASELINES})
         out.append((env, setting, met))
     return out
 
@@ -55,10 +58,13 @@ def main(path: str) -> None:
     print("| env | setting | " + " | ".join(GOALS) + " | met |")
     print("|---" * (len(GOALS) + 3) + "|")
     for env, setting, met in rows:
-        print(f"| {env} | {setting} | " + " | ".join("yes" if met[g] else "no" for g in GOALS)
-              + f" | {sum(met.values())} / {len(GOALS)} |")
+        assessed = [v for v in met.values() if v is not None]
+        print(f"| {env} | {setting} | " + " | ".join({True: "yes", False: "no", None: "-"}[met[g]] for g in GOALS)
+              + f" | {sum(assessed)} / {len(assessed)} |")
     counts = Counter(g for _, _, met in rows for g in GOALS if met[g])
-    print(f"\nCells meeting each goal, of {len(rows)}: " + ", ".join(f"{g} {counts[g]}" for g in GOALS))
+    of = Counter(g for _, _, met in rows for g in GOALS if met[g] is not None)
+    print("\nCells meeting each goal (of the cells that assess it): "
+          + ", ".join(f"{g} {counts[g]}/{of[g]}" for g in GOALS))
 
 
 if __name__ == "__main__":

@@ -18,15 +18,20 @@ Hopper,ppo-medium,MOOD-CRL,300,2,3,1500,400
 """
 
 
-def test_goals_compare_means_and_skip_incomplete_cells(tmp_path, capsys):
+def test_goals_compare_means_and_leave_missing_methods_unassessed(tmp_path, capsys):
     path = tmp_path / "results.csv"
     path.write_text(CSV)
     rows = grid_goals.goals(str(path))
-    assert rows == [("Hopper", "ppo-low", {"paper": True, "0.9x Online": True, "> MOPO": False, "> MLP": True,
-                                          "> OptiDICE": False})]  # a tie is not "above"; ppo-medium lacks baselines
+    assert rows == [  # a tie is not "above"; a method without runs in the cell is not assessed (None)
+        ("Hopper", "ppo-low", {"paper": True, "0.9x Online": True, "> MOPO": False, "> MLP": True,
+                               "> OptiDICE": False, "> MOOD-RL": None}),
+        ("Hopper", "ppo-medium", {"paper": False, "0.9x Online": None, "> MOPO": None, "> MLP": None,
+                                  "> OptiDICE": None, "> MOOD-RL": None})]
     grid_goals.main(str(path))
     out = capsys.readouterr().out
-    assert "| Hopper | ppo-low | yes | yes | no | yes | no | 3 / 5 |" in out and "paper 1, 0.9x Online 1" in out
+    assert "| Hopper | ppo-low | yes | yes | no | yes | no | - | 3 / 5 |" in out
+    assert "| Hopper | ppo-medium | no | - | - | - | - | - | 0 / 1 |" in out
+    assert "paper 1/2, 0.9x Online 1/1" in out
 
 
 def test_a_missing_or_foreign_csv_is_one_line_and_exit_2(tmp_path):
