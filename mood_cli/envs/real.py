@@ -216,23 +216,28 @@ class RealEnv:
         self.action_high = torch.tensor(facts["action_high"])
         self.max_steps = facts["max_steps"]
 
-    def reset(self, n: int, seed: int) -> Tensor:
+    def reset_arrays(self, n: int, seed: int) -> np.ndarray:
+        """:meth:`reset` as a float32 numpy array (what :func:`~mood_cli.envs.rollouts.rollout_arrays` steps)."""
         while len(self.envs) < n:
             self.envs.append(make_env(self.env_id).unwrapped)
-        obs = [self.envs[i].reset(seed=seed + i)[0] for i in range(n)]
-        return torch.as_tensor(np.stack(obs), dtype=torch.float32)
+        return np.stack([self.envs[i].reset(seed=seed + i)[0] for i in range(n)]).astype(np.float32)
 
-    def step(self, idx: Tensor, actions: Tensor) -> StepResult:
-        acts = actions.detach().cpu().numpy().astype(np.float64)
+    def step_arrays(self, idx: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`step` on numpy arrays: ``(obs, reward, terminated, truncated)``, float32 and bool."""
+        acts = np.asarray(actions, dtype=np.float64)
         out = [self.envs[i].step(a) for i, a in zip(idx.tolist(), acts, strict=True)]
         obs, rew, term, trunc, _ = zip(*out, strict=True)
-        # numpy casts then from_numpy: the same float32 values as torch.as_tensor(dtype=...), a third the cost
-        return StepResult(
-            obs=torch.from_numpy(np.stack(obs).astype(np.float32)),
-            reward=torch.from_numpy(np.asarray(rew, dtype=np.float32)),
-            terminated=torch.from_numpy(np.asarray(term, dtype=np.bool_)),
-            truncated=torch.from_numpy(np.asarray(trunc, dtype=np.bool_)),
-        )
+        # float32 casts in numpy: the same values as torch.as_tensor(dtype=torch.float32), a third the cost
+        return (np.stack(obs).astype(np.float32), np.asarray(rew, dtype=np.float32),
+                np.asarray(term, dtype=np.bool_), np.asarray(trunc, dtype=np.bool_))
+
+    def reset(self, n: int, seed: int) -> Tensor:
+        return torch.from_numpy(self.reset_arrays(n, seed))
+
+    def step(self, idx: Tensor, actions: Tensor) -> StepResult:
+        obs, rew, term, trunc = self.step_arrays(idx.cpu().numpy(), actions.detach().cpu().numpy())
+        return StepResult(obs=torch.from_numpy(obs), reward=torch.from_numpy(rew),
+                          terminated=torch.from_numpy(term), truncated=torch.from_numpy(trunc))
 
     def close(self) -> None:
         for env in self.envs:

@@ -4,17 +4,24 @@ An environment (a batch of real gym envs or a learned world model) implements
 :class:`BatchEnv`: ``reset(n, seed)`` starts ``n`` episodes and ``step(idx, a)`` advances
 the alive ones (indices ``idx``). :func:`rollout` runs a policy until every episode has
 terminated, been truncated, or reached ``max_steps``, and returns padded (T, N) tensors.
+
+:func:`rollout_arrays` is the same loop for an env that steps numpy arrays (:class:`ArrayEnv`, e.g.
+:class:`~mood_cli.envs.real.RealEnv`) and an actor that maps numpy observations to actions: at a
+batch of a few envs each torch call costs as much as a small env's step, so the loop keeps its
+bookkeeping in numpy and builds the same :class:`EpisodeBatch` once at the end.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["StepResult", "BatchEnv", "EpisodeBatch", "rollout"]
+__all__ = ["StepResult", "BatchEnv", "ArrayEnv", "EpisodeBatch", "rollout", "rollout_arrays"]
 
 
 @dataclass
@@ -39,6 +46,20 @@ class BatchEnv(Protocol):
     def reset(self, n: int, seed: int) -> Tensor: ...
 
     def step(self, idx: Tensor, actions: Tensor) -> StepResult: ...
+
+
+class ArrayEnv(Protocol):
+    """A batch env that also steps numpy arrays: float32 observations, rewards, and bool flags."""
+
+    max_steps: int
+
+    def reset_arrays(self, n: int, seed: int) -> np.ndarray: ...
+
+    def step_arrays(self, idx: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]: ...
+
+
+#: ``actor(obs) -> (raw, action)``: the policy's sample and the action the env receives, float32 arrays.
+Actor = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass
@@ -130,3 +151,52 @@ def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: boo
     return EpisodeBatch(obs=padded("obs"), raw_actions=padded("raw"), actions=padded("act"), rewards=padded("rew"),
                         next_obs=padded("next_obs"), terminated=padded("terminated"),
                         truncated=padded("truncated"), ood=padded("ood"), mask=mask)
+
+
+ROW_KEYS = ("obs", "next_obs", "raw", "act", "rew", "terminated", "truncated")
+
+
+def rollout_arrays(env: ArrayEnv, actor: Actor, n: int, seed: int) -> EpisodeBatch:
+    """:func:`rollout` on the CPU with numpy stepping: the same batch, bit for bit, for an actor that
+    computes what ``policy.to_env(policy.sample(obs))`` does (``n`` episodes of ``env``)."""
+    s = env.reset_arrays(n, seed)
+    T = env.max_steps
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ROW_KEYS}
+    alive_ids: list[np.ndarray] = []
+    idx = np.arange(n)
+    for t in range(T):
+        raw, act = actor(s)
+        nxt, rew, term, trunc = env.step_arrays(idx, act)
+        if t == T - 1:
+            trunc = trunc | ~term
+        for k, v in zip(ROW_KEYS, (s, nxt, raw, act, rew, term, trunc), strict=True):
+            rows[k].append(v)
+        alive_ids.append(idx)
+        ended = term | trunc
+        if ended.any():
+            keep = ~ended
+            idx, s = idx[keep], nxt[keep]
+            if len(idx) == 0:
+                break
+        else:
+            s = nxt
+    return _padded_batch(rows, alive_ids, n)
+
+
+def _padded_batch(rows: dict[str, list[np.ndarray]], alive_ids: list[np.ndarray], n: int) -> EpisodeBatch:
+    """The (T, N) tensors of :func:`rollout_arrays`'s per-step rows (``alive_ids[t]``: the episodes of step t)."""
+    steps = len(alive_ids)
+    ep = np.concatenate(alive_ids)
+    step = np.repeat(np.arange(steps), [len(i) for i in alive_ids])
+
+    def padded(key: str) -> Tensor:
+        flat = torch.from_numpy(np.concatenate(rows[key]))
+        out = torch.zeros((steps, n, *flat.shape[1:]), dtype=flat.dtype)  # torch's allocator, as rollout's
+        out.numpy()[step, ep] = flat.numpy()
+        return out
+
+    mask = torch.zeros((steps, n), dtype=torch.bool)
+    mask.numpy()[step, ep] = True
+    return EpisodeBatch(obs=padded("obs"), raw_actions=padded("raw"), actions=padded("act"), rewards=padded("rew"),
+                        next_obs=padded("next_obs"), terminated=padded("terminated"),
+                        truncated=padded("truncated"), ood=torch.zeros((steps, n), dtype=torch.bool), mask=mask)
