@@ -220,7 +220,7 @@ class RealEnv:
         """:meth:`reset` as a float32 numpy array (what :func:`~mood_cli.envs.rollouts.rollout_arrays` steps)."""
         while len(self.envs) < n:
             self.envs.append(make_env(self.env_id).unwrapped)
-        return np.stack([self.envs[i].reset(seed=seed + i)[0] for i in range(n)]).astype(np.float32)
+        return np.array([self.envs[i].reset(seed=seed + i)[0] for i in range(n)], dtype=np.float32)
 
     def step_arrays(self, idx: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
         """:meth:`step` on numpy arrays: ``(obs, reward, terminated, truncated)``, float32 and bool."""
@@ -228,7 +228,7 @@ class RealEnv:
         out = [self.envs[i].step(a) for i, a in zip(idx.tolist(), acts, strict=True)]
         obs, rew, term, trunc, _ = zip(*out, strict=True)
         # float32 casts in numpy: the same values as torch.as_tensor(dtype=torch.float32), a third the cost
-        return (np.stack(obs).astype(np.float32), np.asarray(rew, dtype=np.float32),
+        return (np.array(obs, dtype=np.float32), np.asarray(rew, dtype=np.float32),
                 np.asarray(term, dtype=np.bool_), np.asarray(trunc, dtype=np.bool_))
 
     def reset(self, n: int, seed: int) -> Tensor:

@@ -161,17 +161,14 @@ def rollout_arrays(env: ArrayEnv, actor: Actor, n: int, seed: int) -> EpisodeBat
     computes what ``policy.to_env(policy.sample(obs))`` does (``n`` episodes of ``env``)."""
     s = env.reset_arrays(n, seed)
     T = env.max_steps
-    rows: dict[str, list[np.ndarray]] = {k: [] for k in ROW_KEYS}
-    alive_ids: list[np.ndarray] = []
+    steps: list[tuple[np.ndarray, ...]] = []  # per step: the alive episodes' ids, then a row per ROW_KEYS
     idx = np.arange(n)
     for t in range(T):
         raw, act = actor(s)
         nxt, rew, term, trunc = env.step_arrays(idx, act)
         if t == T - 1:
             trunc = trunc | ~term
-        for k, v in zip(ROW_KEYS, (s, nxt, raw, act, rew, term, trunc), strict=True):
-            rows[k].append(v)
-        alive_ids.append(idx)
+        steps.append((idx, s, nxt, raw, act, rew, term, trunc))
         ended = term | trunc
         if ended.any():
             keep = ~ended
@@ -180,23 +177,24 @@ def rollout_arrays(env: ArrayEnv, actor: Actor, n: int, seed: int) -> EpisodeBat
                 break
         else:
             s = nxt
-    return _padded_batch(rows, alive_ids, n)
+    return _padded_batch(steps, n)
 
 
-def _padded_batch(rows: dict[str, list[np.ndarray]], alive_ids: list[np.ndarray], n: int) -> EpisodeBatch:
-    """The (T, N) tensors of :func:`rollout_arrays`'s per-step rows (``alive_ids[t]``: the episodes of step t)."""
-    steps = len(alive_ids)
+def _padded_batch(steps: list[tuple[np.ndarray, ...]], n: int) -> EpisodeBatch:
+    """The (T, N) tensors of :func:`rollout_arrays`'s per-step rows."""
+    alive_ids, *columns = zip(*steps, strict=True)
+    rows = dict(zip(ROW_KEYS, columns, strict=True))
     ep = np.concatenate(alive_ids)
-    step = np.repeat(np.arange(steps), [len(i) for i in alive_ids])
+    step = np.repeat(np.arange(len(steps)), [len(i) for i in alive_ids])
 
     def padded(key: str) -> Tensor:
         flat = torch.from_numpy(np.concatenate(rows[key]))
-        out = torch.zeros((steps, n, *flat.shape[1:]), dtype=flat.dtype)  # torch's allocator, as rollout's
+        out = torch.zeros((len(steps), n, *flat.shape[1:]), dtype=flat.dtype)  # torch's allocator, as rollout's
         out.numpy()[step, ep] = flat.numpy()
         return out
 
-    mask = torch.zeros((steps, n), dtype=torch.bool)
+    mask = torch.zeros((len(steps), n), dtype=torch.bool)
     mask.numpy()[step, ep] = True
     return EpisodeBatch(obs=padded("obs"), raw_actions=padded("raw"), actions=padded("act"), rewards=padded("rew"),
                         next_obs=padded("next_obs"), terminated=padded("terminated"),
-                        truncated=padded("truncated"), ood=torch.zeros((steps, n), dtype=torch.bool), mask=mask)
+                        truncated=padded("truncated"), ood=torch.zeros((len(steps), n), dtype=torch.bool), mask=mask)

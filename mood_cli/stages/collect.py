@@ -70,10 +70,11 @@ class PolicyActor:
 
     Built once per rollout (the policy changes only between rollouts), it computes the rollout's
     constants once: ``sqrt(var + 1e-8)`` of the normaliser, ``exp(log_std)`` and ``high - low``, each
-    the same torch op on the same values. Per step the element-wise float32 steps (normalise, clamp,
-    squash to the bounds) run in numpy, whose IEEE add, subtract, multiply, divide and clamp round as
-    torch's do, and only the layers and the Gaussian draw stay in torch: the matmuls, ``tanh`` and
-    ``torch.normal`` on the global generator, called with the same shapes.
+    the same torch op on the same values, and detaches the weights (no autograd per step). Per step
+    the element-wise float32 steps run in numpy, whose IEEE add, subtract, multiply, divide, min and
+    max round as torch's do: the normaliser, ``torch.normal``'s own ``eps * std + mu`` on a
+    ``torch.randn`` draw of the global generator (the draw ``torch.normal`` makes, without its
+    ``std >= 0`` check), and the squash to the bounds. The layers (matmuls, ``tanh``) stay in torch.
     """
 
     def __init__(self, policy: GaussianPolicy) -> None:
@@ -82,23 +83,26 @@ class PolicyActor:
             self.mean = norm.mean.numpy().copy()
             self.scale = torch.sqrt(norm.var + 1e-8).numpy()
             self.clip = float(norm.clip)
-            self.std = policy.log_std.exp()
+            self.std = policy.log_std.exp().numpy()
             self.low, self.span = policy.low.numpy().copy(), (policy.high - policy.low).numpy()
-        self.layers = [(torch._C._nn.linear, (m.weight, m.bias)) if isinstance(m, torch.nn.Linear) else
-                       (torch.tanh, ()) if isinstance(m, torch.nn.Tanh) else (m.forward, ()) for m in policy.mu]
+        self.layers = [(torch._C._nn.linear, (m.weight.detach(), m.bias.detach())) if isinstance(m, torch.nn.Linear)
+                       else (torch.tanh, ()) if isinstance(m, torch.nn.Tanh) else (m.forward, ()) for m in policy.mu]
+        self.generic = any(fn is not torch._C._nn.linear and fn is not torch.tanh for fn, _ in self.layers)
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        with torch.no_grad():
-            # torch-allocated, as the normaliser's output was, for the first matmul
-            x: Tensor = torch.empty(obs.shape, dtype=torch.float32)
-            z = x.numpy()
-            np.subtract(obs, self.mean, out=z)
-            np.divide(z, self.scale, out=z)
-            np.clip(z, -self.clip, self.clip, out=z)
+        # torch-allocated, as the normaliser's output was, for the first matmul
+        x: Tensor = torch.empty(obs.shape, dtype=torch.float32)
+        z = x.numpy()
+        np.subtract(obs, self.mean, out=z)
+        np.divide(z, self.scale, out=z)
+        np.minimum(np.maximum(z, -self.clip, out=z), self.clip, out=z)
+        with torch.no_grad() if self.generic else contextlib.nullcontext():
             for fn, args in self.layers:
                 x = fn(x, *args)
-            raw = torch.normal(x, self.std.expand_as(x)).numpy()
-        act = np.clip(raw, -1.0, 1.0)
+        raw = torch.randn(x.shape).numpy()
+        raw *= self.std
+        raw += x.numpy()
+        act = np.minimum(np.maximum(raw, -1.0), 1.0)
         act += 1.0
         act *= 0.5
         act *= self.span
@@ -131,22 +135,17 @@ def _collect(cfg: CollectConfig, env_id: str, out: Path) -> CollectResult:
     returns: list[float] = []
 
     def record(done: int, batch: EpisodeBatch, stats: dict[str, float]) -> None:
-        first = done - batch.n
-        lengths = batch.lengths
-        em = batch.episode_major
-        chunks["obs"].append(em(batch.obs).numpy())
-        chunks["act"].append(em(batch.actions).numpy())
-        chunks["rew"].append(em(batch.rewards).numpy())
-        chunks["nxt"].append(em(batch.next_obs).numpy())
-        chunks["term"].append(em(batch.terminated).numpy())
-        chunks["trunc"].append(em(batch.truncated).numpy())
-        ids = torch.arange(first, done).repeat_interleave(lengths)
-        chunks["ep"].append(ids.numpy())
-        chunks["ret"].append(batch.returns.repeat_interleave(lengths).numpy())
-        chunks["t"].append(torch.cat([torch.arange(int(n)) for n in lengths]).numpy())
-        returns.extend(batch.returns.tolist())
+        lengths, rets = batch.lengths.numpy(), batch.returns
+        rows = batch.mask.numpy().T  # episode by episode, each in time order (EpisodeBatch.episode_major)
+        for key, x in (("obs", batch.obs), ("act", batch.actions), ("rew", batch.rewards), ("nxt", batch.next_obs),
+                       ("term", batch.terminated), ("trunc", batch.truncated)):
+            chunks[key].append(x.numpy().swapaxes(0, 1)[rows])
+        chunks["ep"].append(np.repeat(np.arange(done - batch.n, done), lengths))
+        chunks["ret"].append(np.repeat(rets.numpy(), lengths))
+        chunks["t"].append(np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths))
+        returns.extend(rets.tolist())
         recent = float(np.mean(returns[-100:]))
-        run.metric({"episodes": done, "mean_return": float(batch.returns.mean()),
+        run.metric({"episodes": done, "mean_return": float(rets.mean()),
                     "return_last100": recent, "steps": int(lengths.sum()), **stats}, step="episodes")
         bar.advance(batch.n, f"return(last 100) {recent:8.1f}")
 
