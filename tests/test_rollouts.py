@@ -1,11 +1,16 @@
 """The shared rollout loop and the policy's per-step path: what every algorithm's data rests on."""
 
+from dataclasses import fields
+
 import numpy as np
 import torch
 
 from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.agents.training import TrainLoop, make_agent
+from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv
-from mood_cli.envs.rollouts import rollout
+from mood_cli.envs.rollouts import EpisodeBatch, rollout, rollout_arrays
+from mood_cli.stages.collect import CollectConfig, PolicyActor, one_thread, run_collect
 
 
 def _policy(env: RealEnv, seed: int = 0) -> GaussianPolicy:
@@ -55,3 +60,49 @@ def test_rollout_records_each_episode_until_it_ends_and_matches_stepping_one_env
         assert float(res.reward[0]) == float(batch.rewards[t, 2])
     env.close()
     one.close()
+
+
+def _same_batches(a: EpisodeBatch, b: EpisodeBatch) -> None:
+    for f in fields(EpisodeBatch):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        assert x.dtype == y.dtype and x.shape == y.shape and torch.equal(x, y), f.name
+
+
+def test_numpy_rollout_with_the_policy_actor_is_the_torch_rollout_bit_for_bit():
+    # 8 Hopper episodes: 24 action draws per step at first (torch's vectorised normal), under 16 later (its scalar one)
+    env, other = RealEnv("Hopper-v5", 8), RealEnv("Hopper-v5", 8)
+    policy = _policy(env)
+    with one_thread():
+        for seed in (100, 200):
+            torch.manual_seed(seed)
+            ref = rollout(env, policy, 8, seed=seed)
+            torch.manual_seed(seed)
+            fast = rollout_arrays(other, PolicyActor(policy), 8, seed=seed)
+            assert len(set(ref.lengths.tolist())) > 1  # episodes of different lengths: the alive set shrank
+            _same_batches(ref, fast)
+            after = torch.randn(())
+            torch.manual_seed(seed)
+            rollout(env, policy, 8, seed=seed)
+            assert torch.randn(()) == after  # the global generator is left where rollout leaves it
+    env.close()
+    other.close()
+
+
+def test_collect_writes_what_the_generic_train_loop_plays(tmp_path):
+    """``collect``'s numpy loop against TrainLoop on ``rollout``: three learning updates, the same rows."""
+    cfg = CollectConfig(env="Hopper-v5", episodes=40, output=str(tmp_path / "d.h5"), quiet=True)
+    run_collect(cfg)
+    data = load_dataset(cfg.output)
+    rows: list[list[torch.Tensor]] = []
+    with one_thread():
+        torch.manual_seed(cfg.seed)
+        env = RealEnv(cfg.env, cfg.batch_episodes)
+        agent = make_agent("reinforce", env, {"lr": cfg.lr, "gamma": cfg.gamma, "batch_episodes": cfg.batch_episodes,
+                                              "episodes_per_update": cfg.episodes_per_update})
+        TrainLoop(env, agent, cfg.episodes, cfg.seed).run(lambda done, b, stats: rows.append(
+            [b.episode_major(x) for x in (b.obs, b.actions, b.rewards, b.next_obs, b.terminated)]))
+    env.close()
+    for i, key in enumerate(("observations", "actions", "rewards", "next_observations", "terminals")):
+        ref = torch.cat([r[i] for r in rows]).numpy()
+        got = getattr(data, key)
+        assert got.dtype == ref.dtype and np.array_equal(got.view(np.uint8), ref.view(np.uint8)), key

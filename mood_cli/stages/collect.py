@@ -86,8 +86,8 @@ class PolicyActor:
             self.std = policy.log_std.exp().numpy()
             self.low, self.span = policy.low.numpy().copy(), (policy.high - policy.low).numpy()
         self.layers = [(torch._C._nn.linear, (m.weight.detach(), m.bias.detach())) if isinstance(m, torch.nn.Linear)
-                       else (torch.tanh, ()) if isinstance(m, torch.nn.Tanh) else (m.forward, ()) for m in policy.mu]
-        self.generic = any(fn is not torch._C._nn.linear and fn is not torch.tanh for fn, _ in self.layers)
+                       else (Tensor.tanh_, ()) if isinstance(m, torch.nn.Tanh) else (m.forward, ()) for m in policy.mu]
+        self.generic = any(fn is not torch._C._nn.linear and fn is not Tensor.tanh_ for fn, _ in self.layers)
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # torch-allocated, as the normaliser's output was, for the first matmul
