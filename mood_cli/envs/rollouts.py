@@ -153,7 +153,7 @@ def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: boo
                         truncated=padded("truncated"), ood=padded("ood"), mask=mask)
 
 
-ROW_KEYS = ("obs", "next_obs", "raw", "act", "rew", "terminated", "truncated")
+_ROW_KEYS = ("obs", "next_obs", "raw", "act", "rew", "terminated", "truncated")
 
 
 def rollout_arrays(env: ArrayEnv, actor: Actor, n: int, seed: int) -> EpisodeBatch:
@@ -161,7 +161,7 @@ def rollout_arrays(env: ArrayEnv, actor: Actor, n: int, seed: int) -> EpisodeBat
     computes what ``policy.to_env(policy.sample(obs))`` does (``n`` episodes of ``env``)."""
     s = env.reset_arrays(n, seed)
     T = env.max_steps
-    steps: list[tuple[np.ndarray, ...]] = []  # per step: the alive episodes' ids, then a row per ROW_KEYS
+    steps: list[tuple[np.ndarray, ...]] = []  # per step: the alive episodes' ids, then a row per _ROW_KEYS
     idx = np.arange(n)
     for t in range(T):
         raw, act = actor(s)
@@ -183,7 +183,7 @@ def rollout_arrays(env: ArrayEnv, actor: Actor, n: int, seed: int) -> EpisodeBat
 def _padded_batch(steps: list[tuple[np.ndarray, ...]], n: int) -> EpisodeBatch:
     """The (T, N) tensors of :func:`rollout_arrays`'s per-step rows."""
     alive_ids, *columns = zip(*steps, strict=True)
-    rows = dict(zip(ROW_KEYS, columns, strict=True))
+    rows = dict(zip(_ROW_KEYS, columns, strict=True))
     ep = np.concatenate(alive_ids)
     step = np.repeat(np.arange(len(steps)), [len(i) for i in alive_ids])
 
