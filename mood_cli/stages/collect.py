@@ -99,7 +99,7 @@ class PolicyActor:
         with torch.no_grad() if self.generic else contextlib.nullcontext():
             for fn, args in self.layers:
                 x = fn(x, *args)
-        raw = torch.randn(x.shape).numpy()
+        raw = torch.randn(x.shape, dtype=x.dtype).numpy()
         raw *= self.std
         raw += x.numpy()
         act = np.minimum(np.maximum(raw, -1.0), 1.0)
