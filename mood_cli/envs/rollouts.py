@@ -3,18 +3,20 @@
 An environment (a batch of real gym envs or a learned world model) implements
 :class:`BatchEnv`: ``reset(n, seed)`` starts ``n`` episodes and ``step(idx, a)`` advances
 the alive ones (indices ``idx``). :func:`rollout` runs a policy until every episode has
-terminated, been truncated, or reached ``max_steps``, and returns padded (T, N) tensors.
+terminated, been truncated, or reached ``max_steps``, and returns padded (T, N) tensors;
+:func:`rollout_together` runs several (env, policy) rollouts in lockstep, stepping their envs in one call.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
 import torch
 from torch import Tensor
 
-__all__ = ["StepResult", "BatchEnv", "EpisodeBatch", "rollout"]
+__all__ = ["StepResult", "BatchEnv", "EpisodeBatch", "Policy", "JointStep", "rollout", "rollout_together", "step_each"]
 
 
 @dataclass
@@ -78,55 +80,99 @@ class Policy(Protocol):
     def to_env(self, raw: Tensor) -> Tensor: ...
 
 
-@torch.no_grad()
-def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: bool = False,
-            device: torch.device | str = "cpu") -> EpisodeBatch:
-    """Run ``n`` episodes of ``policy`` in ``env`` side by side until all have ended.
+class _Episodes:
+    """One batch of episodes in progress: the alive episodes' states and the rows recorded so far.
 
     Each step only appends the alive episodes' rows to per-key lists; the padded (T, N)
-    tensors are scattered once at the end, so a step costs no buffer writes and short
-    episodes cost no long buffers.
+    tensors are scattered once at the end (:meth:`batch`), so a step costs no buffer writes and
+    short episodes cost no long buffers.
     """
-    s = env.reset(n, seed).to(device)
-    T = env.max_steps
-    rows: dict[str, list[Tensor]] = {k: [] for k in
-                                     ("obs", "next_obs", "raw", "act", "rew", "terminated", "truncated", "ood")}
-    alive_ids: list[Tensor] = []
-    idx = torch.arange(n, device=device)  # the alive episodes, ascending; s holds their states in that order
-    for t in range(T):
-        raw = policy.sample(s, deterministic=deterministic)
-        act = policy.to_env(raw)
-        res = env.step(idx, act)
+
+    KEYS = ("obs", "next_obs", "raw", "act", "rew", "terminated", "truncated", "ood")
+
+    def __init__(self, env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: bool,
+                 device: torch.device | str) -> None:
+        self.env, self.policy, self.n, self.deterministic, self.device = env, policy, n, deterministic, device
+        self.s = env.reset(n, seed).to(device)
+        self.rows: dict[str, list[Tensor]] = {k: [] for k in self.KEYS}
+        self.alive_ids: list[Tensor] = []
+        self.idx = torch.arange(n, device=device)  # the alive episodes, ascending; s holds their states in that order
+        self.done = env.max_steps < 1
+
+    def act(self) -> tuple[Tensor, Tensor]:
+        """The policy's actions for the alive episodes: ``(idx, env-scale actions)`` to step with."""
+        self.raw = self.policy.sample(self.s, deterministic=self.deterministic)
+        self.act_env = self.policy.to_env(self.raw)
+        return self.idx, self.act_env
+
+    def record(self, res: StepResult) -> None:
+        """Append the step's rows and drop the episodes it ended."""
+        device, t = self.device, len(self.alive_ids)
         nxt = res.obs.to(device)
         term, trunc = res.terminated.to(device), res.truncated.to(device)
-        if t == T - 1:
+        if t == self.env.max_steps - 1:
             trunc = trunc | ~term
         ood = res.ood.to(device) if res.ood is not None else torch.zeros_like(term)
-        for k, v in (("obs", s), ("next_obs", nxt), ("raw", raw), ("act", act), ("rew", res.reward.to(device)),
-                     ("terminated", term), ("truncated", trunc), ("ood", ood)):
-            rows[k].append(v)
-        alive_ids.append(idx)
+        for k, v in (("obs", self.s), ("next_obs", nxt), ("raw", self.raw), ("act", self.act_env),
+                     ("rew", res.reward.to(device)), ("terminated", term), ("truncated", trunc), ("ood", ood)):
+            self.rows[k].append(v)
+        self.alive_ids.append(self.idx)
         ended = term | trunc
         if ended.any():  # only then do the alive set and its states shrink
             keep = ~ended
-            idx, s = idx[keep], nxt[keep]
-            if len(idx) == 0:
-                break
+            self.idx, self.s = self.idx[keep], nxt[keep]
         else:
-            s = nxt
-    steps = len(alive_ids)
-    ep = torch.cat(alive_ids)
-    step = torch.repeat_interleave(torch.arange(steps, device=device),
-                                   torch.tensor([len(i) for i in alive_ids], device=device))
+            self.s = nxt
+        self.done = len(self.idx) == 0 or t + 1 >= self.env.max_steps
 
-    def padded(key: str) -> Tensor:
-        flat = torch.cat(rows[key])
-        out = torch.zeros((steps, n, *flat.shape[1:]), dtype=flat.dtype, device=device)
-        out[step, ep] = flat
-        return out
+    def batch(self) -> EpisodeBatch:
+        device, n = self.device, self.n
+        steps = len(self.alive_ids)
+        ep = torch.cat(self.alive_ids)
+        step = torch.repeat_interleave(torch.arange(steps, device=device),
+                                       torch.tensor([len(i) for i in self.alive_ids], device=device))
 
-    mask = torch.zeros((steps, n), dtype=torch.bool, device=device)
-    mask[step, ep] = True
-    return EpisodeBatch(obs=padded("obs"), raw_actions=padded("raw"), actions=padded("act"), rewards=padded("rew"),
-                        next_obs=padded("next_obs"), terminated=padded("terminated"),
-                        truncated=padded("truncated"), ood=padded("ood"), mask=mask)
+        def padded(key: str) -> Tensor:
+            flat = torch.cat(self.rows[key])
+            out = torch.zeros((steps, n, *flat.shape[1:]), dtype=flat.dtype, device=device)
+            out[step, ep] = flat
+            return out
+
+        mask = torch.zeros((steps, n), dtype=torch.bool, device=device)
+        mask[step, ep] = True
+        return EpisodeBatch(obs=padded("obs"), raw_actions=padded("raw"), actions=padded("act"),
+                            rewards=padded("rew"), next_obs=padded("next_obs"), terminated=padded("terminated"),
+                            truncated=padded("truncated"), ood=padded("ood"), mask=mask)
+
+
+#: Steps several envs at once: ``step(envs, idxs, actions)`` -> one StepResult per env.
+JointStep = Callable[[Sequence[BatchEnv], Sequence[Tensor], Sequence[Tensor]], list[StepResult]]
+
+
+def step_each(envs: Sequence[BatchEnv], idxs: Sequence[Tensor], actions: Sequence[Tensor]) -> list[StepResult]:
+    """The plain :data:`JointStep`: each env steps its own alive episodes."""
+    return [env.step(idx, a) for env, idx, a in zip(envs, idxs, actions, strict=True)]
+
+
+@torch.no_grad()
+def rollout(env: BatchEnv, policy: Policy, n: int, seed: int, deterministic: bool = False,
+            device: torch.device | str = "cpu") -> EpisodeBatch:
+    """Run ``n`` episodes of ``policy`` in ``env`` side by side until all have ended."""
+    return rollout_together([env], [policy], [n], [seed], deterministic=deterministic, device=device)[0]
+
+
+@torch.no_grad()
+def rollout_together(envs: Sequence[BatchEnv], policies: Sequence[Policy], ns: Sequence[int],
+                     seeds: Sequence[int], step: JointStep = step_each, deterministic: bool = False,
+                     device: torch.device | str = "cpu") -> list[EpisodeBatch]:
+    """Several rollouts at once, one per (env, policy, n, seed): each step, every unfinished rollout's
+    policy acts on its own alive episodes and ``step`` advances them all in one call (one batched
+    world-model step for envs that share a world: :func:`mood_cli.models.worlds.model_env.step_together`).
+    Each batch is the one :func:`rollout` of that env, policy, n and seed records."""
+    parts = [_Episodes(e, p, n, s, deterministic, device) for e, p, n, s in zip(envs, policies, ns, seeds, strict=True)]
+    while live := [p for p in parts if not p.done]:
+        moves = [p.act() for p in live]
+        results = step([p.env for p in live], [m[0] for m in moves], [m[1] for m in moves])
+        for part, res in zip(live, results, strict=True):
+            part.record(res)
+    return [p.batch() for p in parts]

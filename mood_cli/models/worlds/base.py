@@ -28,7 +28,7 @@ class WorldModel(nn.Module):
 
     def __init__(self, facts: dict[str, Any]) -> None:
         super().__init__()
-        self.generator: torch.Generator | None = None  # for sampling models; set by the env on reset
+        self.generator: torch.Generator | None = None  # a sampling model's generator for predict()
         self.facts = dict(facts)  # env_id, obs_dim, act_dim, action bounds, termination, max_steps
         self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
         self.termination_model: TerminationClassifier | None = None  # a learned rule (world_from_checkpoint)
@@ -41,6 +41,19 @@ class WorldModel(nn.Module):
         """(s', r, log_p, factors): ``factors`` (B, 3) are log p(s), log p(a | s) and log p(s', r | s, a)
         where the model's density separates that way, else None."""
         return (*self.predict(s, a), None)
+
+    def draw(self, n: int, generator: torch.Generator | None) -> tuple[Tensor, ...]:
+        """The random numbers a step of ``n`` rows samples with (none for a deterministic model).
+
+        A sampling model draws all its randomness here, row by row, so that steps of several
+        envs with their own generators can share one batched :meth:`predict_drawn`.
+        """
+        return ()
+
+    def predict_drawn(self, s: Tensor, a: Tensor, drawn: tuple[Tensor, ...]) -> tuple[Tensor, Tensor, Tensor,
+                                                                                      Tensor | None]:
+        """:meth:`predict_factors` with the step's random numbers given (:meth:`draw`'s, row by row)."""
+        return self.predict_factors(s, a)
 
     def register_io_stats(self, stats: dict[str, Tensor] | None = None) -> None:
         """Buffers standardising the (s, a) inputs and (s' - s, r) targets of a regression world."""

@@ -12,6 +12,8 @@ termination, never a cut.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from torch import Tensor
 
@@ -19,7 +21,7 @@ from mood_cli.envs.rollouts import StepResult
 from mood_cli.models.worlds.base import WorldModel, usable
 from mood_cli.models.worlds.flow import FACTORS
 
-__all__ = ["ModelEnv", "OOD_CUTS", "OOD_SCORES"]
+__all__ = ["ModelEnv", "OOD_CUTS", "OOD_SCORES", "step_together"]
 
 OOD_CUTS = ("terminal", "bootstrap")
 OOD_SCORES = ("tuple", "transition")
@@ -54,18 +56,22 @@ class ModelEnv:
         self.action_high = torch.tensor(world.facts["action_high"], device=device)
         self.max_steps = int(max_steps or world.facts["max_steps"])
         self.state = torch.zeros(0, self.obs_dim, device=device)
+        self.generator = torch.Generator(device=self.device)
 
     def reset(self, n: int, seed: int) -> Tensor:
         gen = torch.Generator().manual_seed(seed)
         pick = torch.randint(len(self.starts), (n,), generator=gen).to(self.device)
-        self.world.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)  # a sampling world's draws
         self.state = self.starts[pick].clone()
         return self.state.clone()
 
     @torch.no_grad()
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
-        s = self.state[idx]
-        nxt, r, logp, factors = self.world.predict_factors(s, actions.to(self.device))
+        return step_together([self], [idx], [actions])[0]
+
+    def _finish(self, idx: Tensor, s: Tensor, nxt: Tensor, r: Tensor, logp: Tensor,
+                factors: Tensor | None) -> StepResult:
+        """The cut, the termination and the new states of the episodes ``idx`` from the world's prediction."""
         score = logp if self.score == "tuple" else factors[:, 2]
         bad = ~usable(nxt, r) | torch.isnan(score)
         done = self.world.terminated(nxt) & ~bad  # the env's rule or the learned one; a termination is not a cut
@@ -92,3 +98,30 @@ class ModelEnv:
             low = (factors[ood] < self.factor_thresholds).sum(0).tolist()
             for name, v in zip(FACTORS, low, strict=True):
                 self.cut_counts[name] += int(v)
+
+
+@torch.no_grad()
+def step_together(envs: Sequence[ModelEnv], idxs: Sequence[Tensor], actions: Sequence[Tensor]) -> list[StepResult]:
+    """One step of several ModelEnvs of one world (several seeds' episode batches) in one world call.
+
+    The alive rows of every env are concatenated, the world predicts them in one batched call, and the
+    prediction is split back, each env applying its own cut, termination and counts. A sampling world
+    (MOPO) takes each env's random numbers from that env's own generator (:meth:`WorldModel.draw`), the
+    numbers the env would draw stepping alone; so a row's prediction differs from the env's own step
+    only by the floating-point rounding of a batched matrix product of another size
+    (``docs/design.md``, "Several seeds in one process").
+    """
+    world = envs[0].world
+    if any(env.world is not world for env in envs):
+        raise ValueError("step_together steps envs that share one world model")
+    states = [env.state[idx] for env, idx in zip(envs, idxs, strict=True)]
+    acts = [a.to(env.device) for env, a in zip(envs, actions, strict=True)]
+    drawn = [world.draw(len(s), env.generator) for env, s in zip(envs, states, strict=True)]
+    if len(envs) == 1:
+        preds = [world.predict_drawn(states[0], acts[0], drawn[0])]
+    else:
+        sizes = [len(s) for s in states]
+        joint = world.predict_drawn(torch.cat(states), torch.cat(acts),
+                                    tuple(torch.cat(d) for d in zip(*drawn, strict=True)))
+        preds = list(zip(*(x.split(sizes) if x is not None else [None] * len(sizes) for x in joint), strict=True))
+    return [env._finish(idx, s, *p) for env, idx, s, p in zip(envs, idxs, states, preds, strict=True)]

@@ -102,18 +102,25 @@ class MopoWorld(WorldModel):
     def standardize_input(self, s: Tensor, a: Tensor) -> Tensor:
         return (torch.cat([s, a], dim=1) - self.in_mean) / self.in_std
 
+    def draw(self, n: int, generator: torch.Generator | None) -> tuple[Tensor, ...]:
+        """Per row: the elite it samples from and the standard normal noise of its sample."""
+        device = self.elites.device
+        pick = torch.randint(len(self.elites), (n,), device=device, generator=generator)
+        return pick, torch.randn((n, self.obs_dim + 1), device=device, generator=generator)
+
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        return self.predict_drawn(s, a, self.draw(s.shape[0], self.generator))[:3]
+
+    def predict_drawn(self, s: Tensor, a: Tensor, drawn: tuple[Tensor, ...]) -> tuple[Tensor, Tensor, Tensor, None]:
+        pick, eps = drawn
         mean, logvar = self.ensemble(self.standardize_input(s, a))
         mean, std = mean[self.elites], torch.exp(0.5 * logvar[self.elites])  # (K, B, n + 1)
-        gen = self.generator
-        pick = torch.randint(len(self.elites), (s.shape[0],), device=s.device, generator=gen)
         rows = torch.arange(s.shape[0], device=s.device)
-        eps = torch.randn(mean[0].shape, device=s.device, generator=gen)
         sample = mean[pick, rows] + std[pick, rows] * eps
         out = sample * self.out_std + self.out_mean
         uncertainty = (std * self.out_std).norm(dim=-1).amax(0)
         reward = out[:, -1] - self.penalty * uncertainty
-        return s + out[:, :-1], reward, torch.full_like(reward, float("inf"))
+        return s + out[:, :-1], reward, torch.full_like(reward, float("inf")), None
 
     def predict_mean(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         mean, _ = self.ensemble(self.standardize_input(s, a))
