@@ -1,24 +1,28 @@
-"""The episode loop shared by every algorithm: roll out a batch, update, report."""
+"""The episode loop shared by every algorithm: roll out a batch, update, report; for one run or several side by side."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
 import torch
+from torch import Tensor
 
 from mood_cli.agents.base import RolloutAgent
 from mood_cli.agents.policy import GaussianPolicy
 from mood_cli.agents.ppo import PPO, PPOConfig
 from mood_cli.agents.reinforce import Reinforce, ReinforceConfig
 from mood_cli.core.errors import MoodError
-from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch, rollout
+from mood_cli.core.rng import RngStream
+from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch, JointStep, rollout, rollout_together, step_each
 
-__all__ = ["TrainLoop", "make_agent", "ALGOS", "episode_seed"]
+__all__ = ["TrainLoop", "make_agent", "ALGOS", "episode_seed", "train_together", "StreamPolicy", "OnBatch"]
 
 ALGOS: dict[str, tuple[type, type]] = {"reinforce": (Reinforce, ReinforceConfig), "ppo": (PPO, PPOConfig)}
+#: ``on_batch(episodes_done, batch, stats)``, called after every update
+OnBatch = Callable[[int, EpisodeBatch, dict[str, float]], None]
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -53,16 +57,62 @@ class TrainLoop:
     seed: int
     device: torch.device | str = "cpu"
 
-    def run(self, on_batch: Callable[[int, EpisodeBatch, dict[str, float]], None],
-            start: int = 0) -> None:
+    def batch_size(self, done: int) -> int:
+        """The episodes of the next batch after ``done``."""
+        return min(self.agent.config.batch_episodes, self.episodes - done)
+
+    def learn(self, done: int, batch: EpisodeBatch) -> dict[str, float]:
+        """One update on ``batch``, the batch that follows ``done`` episodes; its statistics."""
+        stats = self.agent.update(batch)
+        for k, v in stats.items():
+            if k.endswith("loss") and not math.isfinite(v):
+                raise MoodError(f"training diverged at episode {done + batch.n} ({k} = {v}): "
+                                "lower the learning rate")
+        return stats
+
+    def run(self, on_batch: OnBatch, start: int = 0) -> None:
         done = start
         while done < self.episodes:
-            n = min(self.agent.config.batch_episodes, self.episodes - done)
+            n = self.batch_size(done)
             batch = rollout(self.env, self.agent.policy, n, episode_seed(self.seed, done), device=self.device)
-            stats = self.agent.update(batch)
-            for k, v in stats.items():
-                if k.endswith("loss") and not math.isfinite(v):
-                    raise MoodError(f"training diverged at episode {done + n} ({k} = {v}): "
-                                    "lower the learning rate")
+            stats = self.learn(done, batch)
             done += n
             on_batch(done, batch, stats)
+
+
+class StreamPolicy:
+    """A policy that samples on its run's own :class:`~mood_cli.core.rng.RngStream`."""
+
+    def __init__(self, policy: GaussianPolicy, rng: RngStream) -> None:
+        self.policy, self.rng = policy, rng
+
+    def sample(self, obs: Tensor, deterministic: bool = False) -> Tensor:
+        with self.rng.active():
+            return self.policy.sample(obs, deterministic)
+
+    def to_env(self, raw: Tensor) -> Tensor:
+        return self.policy.to_env(raw)
+
+
+def train_together(loops: Sequence[TrainLoop], on_batch: Sequence[OnBatch], starts: Sequence[int],
+                   rngs: Sequence[RngStream], step: JointStep = step_each) -> None:
+    """Several runs (one per seed) side by side, each as its own :meth:`TrainLoop.run` would train it.
+
+    Each round rolls out the next batch of every unfinished run in one :func:`rollout_together`
+    (``step`` advances all their envs at once: one world-model step for envs of one world), then each
+    run learns from its batch and calls its ``on_batch``. Everything a run draws from torch's global
+    generator (policy samples, PPO's minibatch order) it draws on its own stream ``rngs[i]``, and its
+    episodes' reset seeds are :func:`episode_seed`'s for its own seed.
+    """
+    done = list(starts)
+    while live := [i for i, loop in enumerate(loops) if done[i] < loop.episodes]:
+        ns = [loops[i].batch_size(done[i]) for i in live]
+        batches = rollout_together([loops[i].env for i in live],
+                                   [StreamPolicy(loops[i].agent.policy, rngs[i]) for i in live], ns,
+                                   [episode_seed(loops[i].seed, done[i]) for i in live], step,
+                                   device=loops[live[0]].device)
+        for i, n, batch in zip(live, ns, batches, strict=True):
+            with rngs[i].active():
+                stats = loops[i].learn(done[i], batch)
+                done[i] += n
+                on_batch[i](done[i], batch, stats)

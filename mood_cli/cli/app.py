@@ -94,11 +94,16 @@ def fit_mapper(cfg: FitMapperConfig, res: Any) -> None:
     console.print(f"wrote {res.output}: {res.kind} world, default log-likelihood threshold c = {c}")
 
 
-@config_command(app, "train-policy", TrainPolicyConfig, run="mood_cli.stages.train_policy:run_train_policy")
-def train_policy(cfg: TrainPolicyConfig, res: Any) -> None:
-    """Train a policy inside a world model, online in the real env, or with OptiDICE from the data."""
-    console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:z.1f} "
-                  f"+- {res.final_real_se:z.1f} (best {res.best_real_return:z.1f})")
+@config_command(app, "train-policy", TrainPolicyConfig, run="mood_cli.stages.train_seeds:run_train_seeds")
+def train_policy(cfg: TrainPolicyConfig, results: Any) -> None:
+    """Train a policy inside a world model, online in the real env, or with OptiDICE from the data.
+
+    With --seeds, one policy per seed in one process (in a world model, the seeds' episodes share each
+    batched model step).
+    """
+    for res in results:
+        console.print(f"wrote {res.output}: {res.method} final real return {res.final_real_return:z.1f} "
+                      f"+- {res.final_real_se:z.1f} (best {res.best_real_return:z.1f})")
 
 
 @config_command(app, "evaluate", EvaluateConfig, run="mood_cli.stages.evaluate:run_evaluate")

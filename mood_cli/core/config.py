@@ -33,7 +33,7 @@ from typing import Any
 from mood_cli.core.errors import MoodError
 
 __all__ = ["flag", "default_of", "check_applicable", "overrides", "NO_DEFAULT", "PARSERS", "parse_ints", "parse_sizes",
-           "format_sizes", "parse_label_path", "parse_assignment"]
+           "format_sizes", "parse_label_path", "parse_assignment", "parse_seeds"]
 
 #: What :func:`default_of` returns for a field without a default (a required option).
 NO_DEFAULT: Any = MISSING
@@ -104,6 +104,21 @@ def parse_ints(text: str, what: str = "values", example: str = "1,5,10") -> tupl
     return values
 
 
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """Comma-separated distinct seeds, 0 or more: ``"0,1,2"`` -> ``(0, 1, 2)``.
+
+    >>> parse_seeds("0,1,2")
+    (0, 1, 2)
+    """
+    try:
+        values = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise MoodError(f"seeds '{text}' must be comma-separated integers, e.g. 0,1,2") from None
+    if min(values) < 0 or len(set(values)) < len(values):
+        raise MoodError(f"seeds '{text}' must be distinct and not negative")
+    return values
+
+
 def parse_sizes(text: str) -> tuple[int, ...]:
     """Comma-separated layer sizes: ``"64,64,64"`` -> ``(64, 64, 64)``."""
     return parse_ints(text, "layer sizes", "64,64,64")
@@ -148,6 +163,7 @@ def parse_assignment(spec: str) -> tuple[str, float]:
 PARSERS: dict[str, tuple[Callable[[str], Any], Callable[[Any], str] | None]] = {
     "sizes": (parse_sizes, format_sizes),
     "ints": (parse_ints, format_sizes),
+    "seeds": (parse_seeds, format_sizes),
     "label_path": (parse_label_path, None),
     "assignment": (parse_assignment, None),
 }

@@ -7,7 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -25,7 +25,7 @@ from rich.progress import (
 
 from mood_cli.core.artifacts import atomic_write
 
-__all__ = ["RunDir", "run_dir_for", "progress", "console"]
+__all__ = ["RunDir", "run_dir_for", "progress", "progress_bars", "console"]
 
 console = Console(stderr=True, soft_wrap=True)
 
@@ -99,16 +99,27 @@ class RunDir:
         self._log.close()
 
 
+class _Bar:
+    """One task of a rich progress display; ``advance(n, info)`` moves it and shows a short status text."""
+
+    def __init__(self, prog: Progress, task: Any) -> None:
+        self.prog, self.task = prog, task
+
+    def advance(self, n: int = 1, info: str | None = None) -> None:
+        self.prog.update(self.task, advance=n, **({"info": info} if info is not None else {}))
+
+
 @contextmanager
-def progress(description: str, total: int, quiet: bool = False, completed: int = 0) -> Iterator[Any]:
-    """A rich progress bar; ``bar.advance(n, info)`` moves it and shows a short status text."""
+def progress_bars(tasks: Sequence[tuple[str, int, int]], quiet: bool = False) -> Iterator[list[_Bar]]:
+    """One rich progress bar per ``(description, total, completed)``, shown together."""
     cols = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
             TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn()]
     with Progress(*cols, console=console, disable=quiet, transient=False) as prog:
-        task = prog.add_task(description, total=total, info="", completed=completed)
+        yield [_Bar(prog, prog.add_task(d, total=total, info="", completed=done)) for d, total, done in tasks]
 
-        class Bar:
-            def advance(self, n: int = 1, info: str | None = None) -> None:
-                prog.update(task, advance=n, **({"info": info} if info is not None else {}))
 
-        yield Bar()
+@contextmanager
+def progress(description: str, total: int, quiet: bool = False, completed: int = 0) -> Iterator[Any]:
+    """A rich progress bar; ``bar.advance(n, info)`` moves it and shows a short status text."""
+    with progress_bars([(description, total, completed)], quiet) as bars:
+        yield bars[0]

@@ -188,6 +188,12 @@ class TrainPolicyConfig:
     algo: str = field(default="reinforce", metadata={"help": "reinforce, ppo or optidice."})
     episodes: int = field(default=5000, metadata={"help": "Training episodes (paper: REINFORCE 5000, PPO 3000)."})
     seed: int = field(default=0, metadata={"help": SEED_HELP})
+    seeds: tuple[int, ...] | None = field(default=None, metadata={
+        "help": "Train these seeds in one process instead of --seed, e.g. 0,1,2: seed k writes what --seed k "
+                "-o FOLDER/seedk.pt writes, FOLDER being -o without its suffix (-o runs/ip/crl.pt: "
+                "runs/ip/crl/seed0.pt and the run folder runs/ip/crl/seed0/). In a world model the seeds' episodes "
+                "share one batched model step (equal to --seed k's up to float rounding, docs/design.md); Online "
+                "and OptiDICE train them one after another.", "parse": "seeds"})
     lr: float | None = agent_field("lr", "Policy learning rate")
     batch_episodes: int | None = agent_field("batch_episodes", "Episodes per rollout batch")
     eval_every: int = field(default=100, metadata={"help": "Evaluate in the real env every N episodes."})

@@ -36,12 +36,13 @@ from mood_cli.core.stats import WindowMeans
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch
-from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds import WorldModel, world_from_checkpoint
 from mood_cli.models.worlds.flow import FACTORS
 from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
 from mood_cli.stages.configs import TrainPolicyConfig
 
-__all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS"]
+__all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS", "setup_run",
+           "finish_run", "Training", "check_train_policy"]
 
 ALL_ALGOS = (*ALGOS, "optidice")
 
@@ -66,7 +67,8 @@ def method_label(world_blob: dict | None, algo: str) -> str:
     return world_blob["world_kind"].upper()
 
 
-def _check(cfg: TrainPolicyConfig) -> None:
+def check_train_policy(cfg: TrainPolicyConfig) -> None:
+    """Refuse a bad combination of options (one clear MoodError)."""
     if cfg.algo not in ALL_ALGOS:
         raise MoodError(f"unknown --algo '{cfg.algo}': choose one of {', '.join(ALL_ALGOS)}")
     if cfg.algo == "optidice":
@@ -156,10 +158,11 @@ def _optidice(cfg: TrainPolicyConfig, device: torch.device) -> tuple[OptiDICE, s
     return OptiDICE(policy.to(device), data, OptiDICEConfig(**overrides(cfg)), device), env_id
 
 
-def _train_env(cfg: TrainPolicyConfig, blob: dict | None,
-               device: torch.device) -> tuple[BatchEnv, str, float | None]:
+def _train_env(cfg: TrainPolicyConfig, blob: dict | None, device: torch.device,
+               world: WorldModel | None = None) -> tuple[BatchEnv, str, float | None]:
     """The env a rollout algorithm trains in (a world model as a ModelEnv, or the real env), its env id and
-    the log-likelihood threshold c used."""
+    the log-likelihood threshold c used. With ``world``, the ModelEnv steps that (shared) world; the world
+    is rebuilt all the same, so that the global generator has drawn what a run of its own draws there."""
     if blob is None:
         env_id = resolve_env(None, cfg.env, cfg.env_module)
         return RealEnv(env_id, 1), env_id, None
@@ -172,29 +175,48 @@ def _train_env(cfg: TrainPolicyConfig, blob: dict | None,
     threshold = cfg.logp_threshold if cfg.logp_threshold is not None else thresholds.get(score)
     c = float("-inf") if threshold is None else threshold
     cut = cfg.ood_cut or ("bootstrap" if cfg.ood_bootstrap else "terminal")  # --ood-bootstrap: deprecated alias
-    env = ModelEnv(world_from_checkpoint(blob), blob["start_states"], c, cfg.max_steps, device, cut=cut,
+    built = world_from_checkpoint(blob)
+    env = ModelEnv(world or built, blob["start_states"], c, cfg.max_steps, device, cut=cut,
                    score=score, factor_thresholds=blob.get("factor_thresholds"))
     return env, blob["facts"]["env_id"], threshold
 
 
 def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
-    _check(cfg)
+    """Train one policy, seeded ``cfg.seed`` (``--seeds``: :func:`mood_cli.stages.train_seeds.run_train_seeds`)."""
+    check_train_policy(cfg)
+    if cfg.seeds is not None:
+        raise ValueError("run_train_policy trains cfg.seed alone: train several seeds with run_train_seeds")
     out = check_output_path(cfg.output, [p for p in (cfg.world, cfg.data) if p])
     device = resolve_device(cfg.device)
-    torch.manual_seed(cfg.seed)
     blob = load_checkpoint(cfg.world, "world") if cfg.world else None
+    agent, train_env, run, record = setup_run(cfg, out, blob, device)
+    history = _train(cfg, run, agent, train_env, device, record)
+    return finish_run(cfg, out, run, agent, record, history)
+
+
+def setup_run(cfg: TrainPolicyConfig, out: Path, blob: dict | None, device: torch.device,
+              world: WorldModel | None = None) -> tuple[Agent, BatchEnv | None, StageRun, dict[str, Any]]:
+    """A run's agent, training env (stepping ``world`` where given), run folder (not yet opened: its resume
+    state is read) and what config.yaml records beside the config, built from ``torch.manual_seed(cfg.seed)``."""
+    torch.manual_seed(cfg.seed)
     train_env: BatchEnv | None = None
     threshold = None
     if cfg.algo == "optidice":
         agent, env_id = _optidice(cfg, device)
     else:
-        train_env, env_id, threshold = _train_env(cfg, blob, device)
+        train_env, env_id, threshold = _train_env(cfg, blob, device, world)
         agent = make_agent(cfg.algo, train_env, overrides(cfg))
         agent.policy.to(device)
     method = method_label(blob, cfg.algo)
     run = StageRun(out, asdict(cfg), cfg.resume, cfg.quiet)
-    history = _train(cfg, run, agent, train_env, device, {
-        "method": method, "env_id": env_id, "logp_threshold_used": threshold, "algo_config": asdict(agent.config)})
+    return agent, train_env, run, {"method": method, "env_id": env_id, "logp_threshold_used": threshold,
+                                   "algo_config": asdict(agent.config)}
+
+
+def finish_run(cfg: TrainPolicyConfig, out: Path, run: StageRun, agent: Agent, record: dict[str, Any],
+               history: list[tuple[int, float, float]]) -> TrainPolicyResult:
+    """Write the policy checkpoint and result.json of a trained run."""
+    env_id, method = record["env_id"], record["method"]
     policy = agent.policy.to("cpu")
     final = history[-1]
     ckpt = {**policy.to_checkpoint(), "env_id": env_id, "algo": cfg.algo, "method": method,
@@ -207,48 +229,75 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     return res
 
 
+class Training:
+    """One run's training bookkeeping: its opened run folder, restored state, evaluations (a metrics row and
+    a resume checkpoint every ``eval_every`` episodes) and progress bar."""
+
+    def __init__(self, cfg: TrainPolicyConfig, run: StageRun, agent: Agent, train_env: BatchEnv | None,
+                 device: torch.device, record: dict[str, Any]) -> None:
+        self.cfg, self.run, self.agent, self.record = cfg, run, agent, record
+        state = run.state
+        self.start = int(state["done"]) if state is not None else 0
+        run.open(record, resumed=f"resumed after {self.start} episodes", tensorboard=cfg.tensorboard)
+        self.evaluate = Evaluator(cfg, record["env_id"], run, agent, device,
+                                  train_env if isinstance(train_env, ModelEnv) else None)
+        self.gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler
+        if state is not None:
+            agent.load_state_dict(state["agent"])
+            self.evaluate.history = [tuple(h) for h in state["history"]]
+            self.evaluate.next_eval = int(state["next_eval"])
+            self.gen.set_state(state["gen"])
+            torch.set_rng_state(state["rng"])
+        self.bar: Any = None
+
+    @property
+    def title(self) -> str:
+        return f"train-policy {self.record['method']} {self.cfg.algo}"
+
+    def begin(self, bar: Any) -> None:
+        """Show progress on ``bar``; a fresh run evaluates its initial policy first."""
+        self.bar = bar
+        if self.run.state is None:
+            bar.advance(0, self.evaluate(0))
+
+    def checkpoint(self, done: int, info: str) -> str:
+        """After every evaluation: everything needed to continue exactly from here."""
+        ev = self.evaluate
+        if done < self.cfg.episodes:
+            self.run.save({"agent": self.agent.state_dict(), "rng": torch.get_rng_state(), "gen": self.gen.get_state(),
+                           "done": done, "history": [list(h) for h in ev.history], "next_eval": ev.next_eval})
+        return info
+
+    def after_update(self, done: int, n: int, stats: dict[str, float], batch: EpisodeBatch | None = None) -> None:
+        self.evaluate.stats.add(stats)
+        if batch is not None:
+            self.evaluate.window.append(batch)
+        self.bar.advance(n, self.checkpoint(done, self.evaluate(done)) if self.evaluate.due(done) else None)
+
+    def on_batch(self, done: int, batch: EpisodeBatch, stats: dict[str, float]) -> None:
+        """:class:`~mood_cli.agents.training.TrainLoop`'s callback."""
+        self.after_update(done, batch.n, stats, batch)
+
+    def close(self) -> list[tuple[int, float, float]]:
+        """Close the evaluation env; the evaluations (episodes, mean, standard error)."""
+        self.evaluate.env.close()
+        return self.evaluate.history
+
+
 def _train(cfg: TrainPolicyConfig, run: StageRun, agent: Agent, train_env: BatchEnv | None, device: torch.device,
            record: dict[str, Any]) -> list[tuple[int, float, float]]:
     """Train ``agent`` for ``cfg.episodes`` episodes with an evaluation row (and a resume checkpoint) every
     ``eval_every``; returns the evaluations (episodes, mean, standard error)."""
-    state = run.state
-    start = int(state["done"]) if state is not None else 0
-    run.open(record, resumed=f"resumed after {start} episodes", tensorboard=cfg.tensorboard)
-    evaluate = Evaluator(cfg, record["env_id"], run, agent, device,
-                         train_env if isinstance(train_env, ModelEnv) else None)
-    gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler
-    if state is not None:
-        agent.load_state_dict(state["agent"])
-        evaluate.history = [tuple(h) for h in state["history"]]
-        evaluate.next_eval = int(state["next_eval"])
-        gen.set_state(state["gen"])
-        torch.set_rng_state(state["rng"])
-
-    def checkpoint(done: int, info: str) -> str:
-        """After every evaluation: everything needed to continue exactly from here."""
-        if done < cfg.episodes:
-            run.save({"agent": agent.state_dict(), "rng": torch.get_rng_state(), "gen": gen.get_state(),
-                      "done": done, "history": [list(h) for h in evaluate.history], "next_eval": evaluate.next_eval})
-        return info
-
-    def after_update(done: int, n: int, stats: dict[str, float], batch: EpisodeBatch | None = None) -> None:
-        evaluate.stats.add(stats)
-        if batch is not None:
-            evaluate.window.append(batch)
-        bar.advance(n, checkpoint(done, evaluate(done)) if evaluate.due(done) else None)
-
-    with run.progress(f"train-policy {record['method']} {cfg.algo}", cfg.episodes, start) as bar:
-        if state is None:
-            bar.advance(0, evaluate(0))
+    t = Training(cfg, run, agent, train_env, device, record)
+    with run.progress(t.title, cfg.episodes, t.start) as bar:
+        t.begin(bar)
         if isinstance(agent, OfflineAgent):
-            done = start
+            done = t.start
             while done < cfg.episodes:
                 n = min(agent.config.batch_episodes, cfg.episodes - done)
-                stats = agent.train(n * agent.config.steps_per_episode, gen)
+                stats = agent.train(n * agent.config.steps_per_episode, t.gen)
                 done += n
-                after_update(done, n, stats)
+                t.after_update(done, n, stats)
         else:
-            TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(
-                lambda done, batch, stats: after_update(done, batch.n, stats, batch), start=start)
-    evaluate.env.close()
-    return evaluate.history
+            TrainLoop(train_env, agent, cfg.episodes, cfg.seed, device).run(t.on_batch, start=t.start)
+    return t.close()
