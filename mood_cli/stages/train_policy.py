@@ -11,7 +11,8 @@ log p(a | s); ``cut_transition``: log p(s', r | s, a); a cut can count under sev
 x-axis. Each row also holds the agent's statistics (``agent.stat_keys``: PPO's losses, entropy,
 approximate KL, clip fraction and explained variance; REINFORCE's loss and baseline; OptiDICE's
 losses and weights), averaged over the updates since the last row. The policy checkpoint holds
-everything the policy needs to act.
+everything the policy needs to act. ``--seeds`` (:mod:`mood_cli.stages.train_seeds`) trains several
+seeds in one process from the same pieces (:func:`setup_run`, :class:`Training`, :func:`finish_run`).
 """
 
 from __future__ import annotations
@@ -176,7 +177,7 @@ def _train_env(cfg: TrainPolicyConfig, blob: dict | None, device: torch.device,
     c = float("-inf") if threshold is None else threshold
     cut = cfg.ood_cut or ("bootstrap" if cfg.ood_bootstrap else "terminal")  # --ood-bootstrap: deprecated alias
     built = world_from_checkpoint(blob)
-    env = ModelEnv(world or built, blob["start_states"], c, cfg.max_steps, device, cut=cut,
+    env = ModelEnv(built if world is None else world, blob["start_states"], c, cfg.max_steps, device, cut=cut,
                    score=score, factor_thresholds=blob.get("factor_thresholds"))
     return env, blob["facts"]["env_id"], threshold
 

@@ -69,12 +69,13 @@ class ModelEnv:
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
         return step_together([self], [idx], [actions])[0]
 
-    def _finish(self, idx: Tensor, s: Tensor, nxt: Tensor, r: Tensor, logp: Tensor,
-                factors: Tensor | None) -> StepResult:
-        """The cut, the termination and the new states of the episodes ``idx`` from the world's prediction."""
+    def _finish(self, idx: Tensor, s: Tensor, nxt: Tensor, r: Tensor, logp: Tensor, factors: Tensor | None,
+                ok: Tensor, term: Tensor) -> StepResult:
+        """The cut, the termination and the new states of the episodes ``idx`` from the world's prediction
+        (``ok``: :func:`usable`; ``term``: the world's termination rule on ``nxt``)."""
         score = logp if self.score == "tuple" else factors[:, 2]
-        bad = ~usable(nxt, r) | torch.isnan(score)
-        done = self.world.terminated(nxt) & ~bad  # the env's rule or the learned one; a termination is not a cut
+        bad = ~ok | torch.isnan(score)
+        done = term & ~bad  # the env's rule or the learned one; a termination is not a cut
         ood = (bad | (score < self.threshold)) & ~done
         self._count(ood, factors)
         if self.cut == "terminal":  # eq. (8): the rejected step earns nothing and the episode ends there
@@ -118,10 +119,14 @@ def step_together(envs: Sequence[ModelEnv], idxs: Sequence[Tensor], actions: Seq
     acts = [a.to(env.device) for env, a in zip(envs, actions, strict=True)]
     drawn = [world.draw(len(s), env.generator) for env, s in zip(envs, states, strict=True)]
     if len(envs) == 1:
-        preds = [world.predict_drawn(states[0], acts[0], drawn[0])]
+        s, a, d = states[0], acts[0], drawn[0]
+    else:
+        s, a, d = torch.cat(states), torch.cat(acts), tuple(torch.cat(x) for x in zip(*drawn, strict=True))
+    nxt, r, logp, factors = world.predict_drawn(s, a, d)
+    pred = (nxt, r, logp, factors, usable(nxt, r), world.terminated(nxt))  # row by row: the same for any batch
+    if len(envs) == 1:
+        preds = [pred]
     else:
         sizes = [len(s) for s in states]
-        joint = world.predict_drawn(torch.cat(states), torch.cat(acts),
-                                    tuple(torch.cat(d) for d in zip(*drawn, strict=True)))
-        preds = list(zip(*(x.split(sizes) if x is not None else [None] * len(sizes) for x in joint), strict=True))
+        preds = list(zip(*(x.split(sizes) if x is not None else [None] * len(sizes) for x in pred), strict=True))
     return [env._finish(idx, s, *p) for env, idx, s, p in zip(envs, idxs, states, preds, strict=True)]
