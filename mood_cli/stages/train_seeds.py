@@ -22,15 +22,18 @@ train the seeds one after another, each exactly as ``--seed k``.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
+from mood_cli.agents.base import Agent
 from mood_cli.agents.training import TrainLoop, train_together
 from mood_cli.core.artifacts import check_output_dir, check_output_path, load_checkpoint
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.core.rng import RngStream
 from mood_cli.core.runs import progress_bars
+from mood_cli.core.stage import StageRun
 from mood_cli.models.worlds.model_env import ModelEnv, step_together
 from mood_cli.stages.train_policy import (
     Training,
@@ -72,27 +75,39 @@ def run_train_seeds(cfg: TrainPolicyConfig) -> list[TrainPolicyResult]:
     return _train_jointly(configs, outs)
 
 
+@dataclass
+class _Seed:
+    """One seed's pieces in a joint run."""
+
+    cfg: TrainPolicyConfig
+    out: Path
+    agent: Agent
+    env: ModelEnv
+    run: StageRun
+    record: dict[str, Any]
+    rng: RngStream
+
+
 def _train_jointly(configs: list[TrainPolicyConfig], outs: list[Path]) -> list[TrainPolicyResult]:
     """The seeds of one world model side by side, stepping one shared world."""
     first = configs[0]
     device = resolve_device(first.device)
     blob = load_checkpoint(first.world, "world")
-    parts, world = [], None
+    seeds: list[_Seed] = []
     for c, out in zip(configs, outs, strict=True):  # every run folder is read before any is written
-        agent, env, run, record = setup_run(c, out, blob, device, world)
-        world = env.world if isinstance(env, ModelEnv) else None
-        parts.append((c, out, agent, env, run, record, RngStream(device)))
+        agent, env, run, record = setup_run(c, out, blob, device, seeds[0].env.world if seeds else None)
+        seeds.append(_Seed(c, out, agent, env, run, record, RngStream(device)))
     trainings = []
-    for c, _, agent, env, run, record, rng in parts:
-        with rng.active():
-            trainings.append(Training(c, run, agent, env, device, record))
-    rngs = [p[-1] for p in parts]
-    tasks = [(f"{t.title} seed {c.seed}", c.episodes, t.start) for c, t in zip(configs, trainings, strict=True)]
-    with progress_bars(tasks, first.quiet) as bars:
-        for t, bar, rng in zip(trainings, bars, rngs, strict=True):
-            with rng.active():
+    for sd in seeds:
+        with sd.rng.active():
+            trainings.append(Training(sd.cfg, sd.run, sd.agent, sd.env, device, sd.record))
+    pairs = list(zip(seeds, trainings, strict=True))
+    with progress_bars([(f"{t.title} seed {sd.cfg.seed}", sd.cfg.episodes, t.start) for sd, t in pairs],
+                       first.quiet) as bars:
+        for (sd, t), bar in zip(pairs, bars, strict=True):
+            with sd.rng.active():
                 t.begin(bar)
-        loops = [TrainLoop(env, agent, c.episodes, c.seed, device) for c, _, agent, env, *_ in parts]
-        train_together(loops, [t.on_batch for t in trainings], [t.start for t in trainings], rngs, step_together)
-    return [finish_run(c, out, run, agent, record, t.close())
-            for (c, out, agent, _, run, record, _), t in zip(parts, trainings, strict=True)]
+        train_together([TrainLoop(sd.env, sd.agent, sd.cfg.episodes, sd.cfg.seed, device) for sd in seeds],
+                       [t.on_batch for t in trainings], [t.start for t in trainings], [sd.rng for sd in seeds],
+                       step_together)
+    return [finish_run(sd.cfg, sd.out, sd.run, sd.agent, sd.record, t.close()) for sd, t in pairs]
