@@ -4,15 +4,16 @@
                                [--algos ppo reinforce] [--episodes reinforce=1000 ppo=400] [--repeat 1]
 
 Every run is a fresh `mood --threads 1 train-policy` process (start-up included), in paper-sized worlds
-fitted for one epoch on 20 episodes (`common.build_worlds`: the speed of a step does not depend on how well
-a model is trained). For each env, world and algorithm it times the three single-seed processes one after
-another and then the one `--seeds` process, and prints the wall seconds, the CPU seconds (user + system of
-the child processes: less sensitive to other work on the machine) and the ratios; with `--repeat N` the
-median of N rounds. It also reports the largest difference between a seed's final real return alone and
-in the joint run, and first, per world, how far one joint world step's rows are from each env's own
-step (`step_together` against `ModelEnv.step`, 3 envs of 3, 17 and 40 or 10 rows each, 20 steps of
-random actions): the float rounding that separates a joint run from the single ones
-(`docs/design.md`, "Several seeds in one process").
+fitted for one epoch on 20 episodes (`common.build_worlds`: the speed of a step does not depend on how
+well a model is trained). For each env, world and algorithm it times the three single-seed processes one
+after another and then the one `--seeds` process, and prints the wall seconds, the CPU seconds (user +
+system of the child processes: less sensitive to other work on the machine) and their ratios, and the
+ratio of the runs' own clocks (`result.json`'s `wall_s`: training without the process start-up, what the
+ratio tends to at larger budgets); with `--repeat N` the median of N rounds. It also reports the largest
+difference between a seed's final real return alone and in the joint run, and first, per world, how far
+one joint world step's rows are from each env's own step (`step_together` against `ModelEnv.step`, 3 envs
+of 3, 17 and 40 or 10 rows each, 20 steps of random actions): the float rounding that separates a joint
+run from the single ones (`docs/design.md`, "Several seeds in one process").
 Target: the joint run at most 0.6x the three single runs' wall time.
 """
 
@@ -69,8 +70,8 @@ def step_rounding(world: torch.nn.Module, starts: torch.Tensor, sizes: tuple[int
     return worst_abs, worst_rel
 
 
-def final_return(policy: Path) -> float:
-    return float(json.loads((policy.with_suffix("") / "result.json").read_text())["final_real_return"])
+def result(policy: Path) -> dict:
+    return json.loads((policy.with_suffix("") / "result.json").read_text())
 
 
 def one_round(world: Path, algo: str, episodes: int, eval_every: int, out: Path) -> dict[str, float]:
@@ -78,10 +79,13 @@ def one_round(world: Path, algo: str, episodes: int, eval_every: int, out: Path)
             "--episodes", str(episodes), "--eval-every", str(eval_every), "-q"]
     single = [timed([*base, "--seed", str(k), "-o", str(out / "single" / f"seed{k}.pt")]) for k in SEEDS]
     joint = timed([*base, "--seeds", ",".join(map(str, SEEDS)), "-o", str(out / "joint.pt")])
-    diff = max(abs(final_return(out / "single" / f"seed{k}.pt") - final_return(out / "joint" / f"seed{k}.pt"))
-               for k in SEEDS)
+    alone = [result(out / "single" / f"seed{k}.pt") for k in SEEDS]
+    together = [result(out / "joint" / f"seed{k}.pt") for k in SEEDS]
+    diff = max(abs(a["final_real_return"] - b["final_real_return"]) for a, b in zip(alone, together, strict=True))
     return {"single_wall": sum(w for w, _ in single), "single_cpu": sum(c for _, c in single),
-            "joint_wall": joint[0], "joint_cpu": joint[1], "return_diff": diff}
+            "joint_wall": joint[0], "joint_cpu": joint[1], "return_diff": diff,
+            # the runs' own clocks (run folder opened to finished): training without the process start-up
+            "train_ratio": max(b["wall_s"] for b in together) / sum(a["wall_s"] for a in alone)}
 
 
 def main() -> None:
@@ -104,7 +108,8 @@ def main() -> None:
                 print(f"{env_id} {kind}: joint step of {'+'.join(map(str, sizes))} rows against each env alone: "
                       f"max |d| {d_abs:.2g}, relative {d_rel:.2g}")
     print(f"{'env':20s} {'world':9s} {'algo':9s} {'episodes':>8s} {'3 x --seed (wall/cpu s)':>24s} "
-          f"{'--seeds (wall/cpu s)':>21s} {'wall ratio':>10s} {'cpu ratio':>9s} {'max |d return|':>14s}")
+          f"{'--seeds (wall/cpu s)':>21s} {'wall ratio':>10s} {'cpu ratio':>9s} {'train ratio':>11s} "
+          f"{'max |d return|':>14s}")
     ratios = []
     for env_id in args.envs:
         for kind in args.worlds:
@@ -117,6 +122,7 @@ def main() -> None:
                 print(f"{env_id:20s} {kind:9s} {algo:9s} {budgets[algo]:8d} "
                       f"{m['single_wall']:13.1f} / {m['single_cpu']:6.1f} {m['joint_wall']:12.1f} / "
                       f"{m['joint_cpu']:6.1f} {ratio:10.2f} {m['joint_cpu'] / m['single_cpu']:9.2f} "
+                      f"{m['train_ratio']:11.2f} "
                       f"{max(r['return_diff'] for r in rounds):14.3g}", flush=True)
     print(f"wall ratio: median {statistics.median(ratios):.2f}, worst {max(ratios):.2f} (target <= 0.6)")
 
