@@ -9,8 +9,8 @@ ordinary runs. ``--resume`` continues each seed from its own resume.pt.
 In a world model the seeds train side by side (:func:`~mood_cli.agents.training.train_together`):
 each round rolls out every seed's next batch of episodes together, and each world-model step predicts
 the alive rows of all seeds in one batched call
-(:func:`~mood_cli.models.worlds.model_env.step_together`), which costs little more than one seed's
-step because a step's cost is nearly flat in the batch size up to about 64 rows. Every seed is set up
+(:func:`~mood_cli.models.worlds.model_env.step_together`): a step's cost grows slowly with its rows
+while they are few, so three seeds' batches cost much less than three steps. Every seed is set up
 as its own run sets itself up (``torch.manual_seed(k)``, then the world, the agent) and keeps its own
 policy, optimisers, reset seeds, torch generator state (:class:`~mood_cli.core.rng.RngStream`) and, in a
 sampling world (MOPO), its own sampling generator; so its random numbers are exactly those of
