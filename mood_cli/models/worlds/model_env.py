@@ -12,6 +12,8 @@ termination, never a cut.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from torch import Tensor
 
@@ -20,7 +22,7 @@ from mood_cli.models.compiled import RowCompiled
 from mood_cli.models.worlds.base import WorldModel, usable
 from mood_cli.models.worlds.flow import FACTORS
 
-__all__ = ["ModelEnv", "OOD_CUTS", "OOD_SCORES"]
+__all__ = ["ModelEnv", "OOD_CUTS", "OOD_SCORES", "step_together"]
 
 OOD_CUTS = ("terminal", "bootstrap")
 OOD_SCORES = ("tuple", "transition")
@@ -32,8 +34,8 @@ class ModelEnv:
     Episodes start from states drawn from the data set's episode starts. A step is cut as out of
     distribution when its score is below ``threshold`` or when the model returns a non-finite or
     exploded value (above ``EXPLODED``); such a prediction is replaced by the current state and zero
-    reward so it cannot poison the policy gradient. With ``compile=True`` the step's arithmetic
-    (:meth:`transition`) runs through ``torch.compile``. ``cut_counts`` counts the cut steps and, of those,
+    reward so it cannot poison the policy gradient. With ``compile=True`` the world's prediction
+    (:meth:`predict`) runs through ``torch.compile``. ``cut_counts`` counts the cut steps and, of those,
     the ones whose factor (``state``: log p(s); ``action``: log p(a | s); ``transition``:
     log p(s', r | s, a)) fell below its own threshold in ``factor_thresholds``.
     """
@@ -57,15 +59,9 @@ class ModelEnv:
         self.action_high = torch.tensor(world.facts["action_high"], device=device)
         self.max_steps = int(max_steps or world.facts["max_steps"])
         self.state = torch.zeros(0, self.obs_dim, device=device)
-        #: the step's arithmetic, compiled per padded batch size with ``compile=True`` (:mod:`mood_cli.models.compiled`)
-        self._transition = RowCompiled(self.transition) if compile else self.transition
-
-    def reset(self, n: int, seed: int) -> Tensor:
-        gen = torch.Generator().manual_seed(seed)
-        pick = torch.randint(len(self.starts), (n,), generator=gen).to(self.device)
-        self.world.generator = torch.Generator(device=self.device).manual_seed(seed)
-        self.state = self.starts[pick].clone()
-        return self.state.clone()
+        self.generator = torch.Generator(device=self.device)
+        #: the prediction, compiled per padded batch size with ``compile=True`` (:mod:`mood_cli.models.compiled`)
+        self.predict = RowCompiled(self._predict) if compile else self._predict
 
     @property
     def cut_counts(self) -> dict[str, int]:
@@ -75,35 +71,72 @@ class ModelEnv:
     def reset_counts(self) -> None:
         self._counts.zero_()
 
+    def reset(self, n: int, seed: int) -> Tensor:
+        gen = torch.Generator().manual_seed(seed)
+        pick = torch.randint(len(self.starts), (n,), generator=gen).to(self.device)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)  # a sampling world's draws
+        self.state = self.starts[pick].clone()
+        return self.state.clone()
+
     @torch.no_grad()
     def step(self, idx: Tensor, actions: Tensor) -> StepResult:
-        s = self.state[idx]
-        nxt, r, done, ood, logp, low = self._transition(s, actions.to(self.device))
+        return step_together([self], [idx], [actions])[0]
+
+    def _finish(self, idx: Tensor, s: Tensor, nxt: Tensor, r: Tensor, logp: Tensor, factors: Tensor | None,
+                ok: Tensor, term: Tensor) -> StepResult:
+        """The cut, the termination and the new states of the episodes ``idx`` from the world's prediction
+        (``ok``: :func:`usable`; ``term``: the world's termination rule on ``nxt``)."""
+        score = logp if self.score == "tuple" else factors[:, 2]
+        bad = ~ok | torch.isnan(score)
+        done = term & ~bad  # the env's rule or the learned one; a termination is not a cut
+        ood = (bad | (score < self.threshold)) & ~done
         self._counts[0] += ood.sum()  # counted on the device: no host sync per step
-        if low is not None:
-            self._counts[1:] += low.sum(0)
-        self.state[idx] = nxt
-        if self.cut == "terminal":
+        if factors is not None and self.factor_thresholds is not None:
+            self._counts[1:] += ((factors < self.factor_thresholds) & ood[:, None]).sum(0)
+        if self.cut == "terminal":  # eq. (8): the rejected step earns nothing and the episode ends there
+            keep = ~ood
+            nxt = torch.where(keep[:, None], nxt, s)
+            r = torch.where(keep, r, torch.zeros_like(r))
+            self.state[idx] = nxt
             return StepResult(obs=nxt, reward=r, terminated=done | ood, truncated=torch.zeros_like(ood),
                               ood=ood, log_p=logp)
+        nxt = torch.where(bad[:, None], s, nxt)
+        r = torch.where(bad, torch.zeros_like(r), r)
+        self.state[idx] = nxt
         return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood, ood=ood, log_p=logp)
 
-    def transition(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor | None]:
-        """One model step without side effects: ``(s', r, done, ood, log_p, low)``.
+    def _predict(self, s: Tensor, a: Tensor, *drawn: Tensor) -> tuple[Tensor | None, ...]:
+        """The world's answer for a batch of rows, without side effects: ``(s', r, log_p, factors, usable,
+        terminated)``, each row its own (so rows of several envs can share one call)."""
+        nxt, r, logp, factors = self.world.predict_drawn(s, a, drawn)
+        return nxt, r, logp, factors, usable(nxt, r), self.world.terminated(nxt)
 
-        ``done`` is the termination rule's verdict, ``ood`` the cut; with ``cut="terminal"`` a cut step's
-        ``s'`` is ``s`` and its reward 0 (eq. (8)), with ``cut="bootstrap"`` only an unusable prediction is
-        replaced. ``low`` (B, 3) marks, on cut steps, the factors below their own thresholds (None without them).
-        """
-        nxt, r, logp, factors = self.world.predict_factors(s, a)
-        score = logp if self.score == "tuple" else factors[:, 2]
-        bad = ~usable(nxt, r) | torch.isnan(score)
-        done = self.world.terminated(nxt) & ~bad  # the env's rule or the learned one; a termination is not a cut
-        ood = (bad | (score < self.threshold)) & ~done
-        low = None
-        if factors is not None and self.factor_thresholds is not None:
-            low = (factors < self.factor_thresholds) & ood[:, None]
-        replace = ood if self.cut == "terminal" else bad
-        nxt = torch.where(replace[:, None], s, nxt)
-        r = torch.where(replace, torch.zeros_like(r), r)
-        return nxt, r, done, ood, logp, low
+
+@torch.no_grad()
+def step_together(envs: Sequence[ModelEnv], idxs: Sequence[Tensor], actions: Sequence[Tensor]) -> list[StepResult]:
+    """One step of several ModelEnvs of one world (several seeds' episode batches) in one world call.
+
+    The alive rows of every env are concatenated, the world predicts them in one batched call, and the
+    prediction is split back, each env applying its own cut, termination and counts. A sampling world
+    (MOPO) takes each env's random numbers from that env's own generator (:meth:`WorldModel.draw`), the
+    numbers the env would draw stepping alone; so a row's prediction differs from the env's own step
+    only by the floating-point rounding of a batched matrix product of another size
+    (``docs/design.md``, "Several seeds in one process").
+    """
+    world = envs[0].world
+    if any(env.world is not world for env in envs):
+        raise ValueError("step_together steps envs that share one world model")
+    states = [env.state[idx] for env, idx in zip(envs, idxs, strict=True)]
+    acts = [a.to(env.device) for env, a in zip(envs, actions, strict=True)]
+    drawn = [world.draw(len(s), env.generator) for env, s in zip(envs, states, strict=True)]
+    if len(envs) == 1:
+        s, a, d = states[0], acts[0], drawn[0]
+    else:
+        s, a, d = torch.cat(states), torch.cat(acts), tuple(torch.cat(x) for x in zip(*drawn, strict=True))
+    pred = envs[0].predict(s, a, *d)  # row by row: the same for any batch
+    if len(envs) == 1:
+        preds = [pred]
+    else:
+        sizes = [len(s) for s in states]
+        preds = list(zip(*(x.split(sizes) if x is not None else [None] * len(sizes) for x in pred), strict=True))
+    return [env._finish(idx, s, *p) for env, idx, s, p in zip(envs, idxs, states, preds, strict=True)]
