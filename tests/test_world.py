@@ -141,5 +141,5 @@ def test_compiled_step_agrees_with_the_eager_step(ip_world):
                 assert torch.allclose(e.obs, f.obs, atol=1e-5) and torch.allclose(e.reward, f.reward, atol=1e-5)
                 assert torch.allclose(e.log_p, f.log_p, atol=1e-4, rtol=1e-5)
                 assert torch.equal(e.terminated, f.terminated) and torch.equal(e.ood, f.ood)
-    assert fast._transition.failed is None, fast._transition.failed  # it compiled, it did not fall back
+    assert fast.predict.failed is None, fast.predict.failed  # it compiled, it did not fall back
     assert eager.cut_counts == fast.cut_counts
