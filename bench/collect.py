@@ -28,6 +28,7 @@ from typing import Any
 from common import machine
 from world_step import around_real_env
 
+from mood_cli.agents import training
 from mood_cli.stages import collect
 from mood_cli.stages.collect import CollectConfig, run_collect
 
@@ -47,7 +48,7 @@ def _timed(fn: Callable[..., Any], spent: dict[str, float], key: str) -> Callabl
 def split_run(cfg: CollectConfig) -> tuple[dict[str, float], collect.CollectResult]:
     """One collect run with timers; returns seconds per part (``total``: the collect loop's wall time)."""
     spent: dict[str, float] = {}
-    real_env, actor, make_agent = collect.RealEnv, collect.PolicyActor, collect.make_agent
+    real_env, actor, make_agent = collect.RealEnv, training.PolicyActor, collect.make_agent
 
     class TimedEnv(real_env):  # collect makes all its envs up front (one per episode of a batch)
         def __init__(self, *args: Any) -> None:
@@ -63,11 +64,11 @@ def split_run(cfg: CollectConfig) -> tuple[dict[str, float], collect.CollectResu
         agent.update = _timed(agent.update, spent, "update")
         return agent
 
-    collect.RealEnv, collect.PolicyActor, collect.make_agent = TimedEnv, TimedActor, timed_agent
+    collect.RealEnv, training.PolicyActor, collect.make_agent = TimedEnv, TimedActor, timed_agent
     try:
         res = run_collect(cfg)
     finally:
-        collect.RealEnv, collect.PolicyActor, collect.make_agent = real_env, actor, make_agent
+        collect.RealEnv, training.PolicyActor, collect.make_agent = real_env, actor, make_agent
     spent["total"] = res.transitions / res.steps_per_second
     return spent, res
 

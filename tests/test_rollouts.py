@@ -5,12 +5,12 @@ from dataclasses import fields
 import numpy as np
 import torch
 
-from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.agents.policy import GaussianPolicy, PolicyActor
 from mood_cli.agents.training import TrainLoop, make_agent
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv
 from mood_cli.envs.rollouts import EpisodeBatch, rollout, rollout_arrays
-from mood_cli.stages.collect import CollectConfig, PolicyActor, one_thread, run_collect
+from mood_cli.stages.collect import CollectConfig, one_thread, run_collect
 
 
 def _policy(env: RealEnv, seed: int = 0) -> GaussianPolicy:

@@ -8,15 +8,17 @@ acts alone (:meth:`GaussianPolicy.from_checkpoint`).
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
 from mood_cli.models.layers import mlp
 
-__all__ = ["RunningNorm", "GaussianPolicy", "UniformPolicy"]
+__all__ = ["RunningNorm", "GaussianPolicy", "UniformPolicy", "PolicyActor"]
 
 class RunningNorm(nn.Module):
     """Running mean and variance (Chan et al. parallel update), applied as ``(x - mu) / sigma``."""
@@ -116,3 +118,47 @@ class UniformPolicy(nn.Module):
 
     def to_env(self, raw: Tensor) -> Tensor:
         return self.low + (raw + 1.0) * 0.5 * (self.high - self.low)
+
+
+class PolicyActor:
+    """``policy.to_env(policy.sample(obs))`` on a numpy batch, the same float32 values bit for bit.
+
+    Built once per rollout (the policy changes only between rollouts), it computes the rollout's
+    constants once: ``sqrt(var + 1e-8)`` of the normaliser, ``exp(log_std)`` and ``high - low``, each
+    the same torch op on the same values, and detaches the weights (no autograd per step). Per step
+    the element-wise float32 steps run in numpy, whose IEEE add, subtract, multiply, divide, min and
+    max round as torch's do: the normaliser, ``torch.normal``'s own ``eps * std + mu`` on a
+    ``torch.randn`` draw of the global generator (the draw ``torch.normal`` makes, without its
+    ``std >= 0`` check), and the squash to the bounds. The layers (matmuls, ``tanh``) stay in torch.
+    """
+
+    def __init__(self, policy: GaussianPolicy) -> None:
+        with torch.no_grad():
+            norm = policy.norm
+            self.mean = norm.mean.numpy().copy()
+            self.scale = torch.sqrt(norm.var + 1e-8).numpy()
+            self.clip = float(norm.clip)
+            self.std = policy.log_std.exp().numpy()
+            self.low, self.span = policy.low.numpy().copy(), (policy.high - policy.low).numpy()
+        self.layers = [(torch._C._nn.linear, (m.weight.detach(), m.bias.detach())) if isinstance(m, torch.nn.Linear)
+                       else (Tensor.tanh_, ()) if isinstance(m, torch.nn.Tanh) else (m.forward, ()) for m in policy.mu]
+        self.generic = any(fn is not torch._C._nn.linear and fn is not Tensor.tanh_ for fn, _ in self.layers)
+
+    def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # torch-allocated, as the normaliser's output was, for the first matmul
+        x: Tensor = torch.empty(obs.shape, dtype=torch.float32)
+        z = x.numpy()
+        np.subtract(obs, self.mean, out=z)
+        np.divide(z, self.scale, out=z)
+        np.minimum(np.maximum(z, -self.clip, out=z), self.clip, out=z)
+        with torch.no_grad() if self.generic else contextlib.nullcontext():
+            for fn, args in self.layers:
+                x = fn(x, *args)
+        raw = torch.randn(x.shape, dtype=x.dtype).numpy()
+        raw *= self.std
+        raw += x.numpy()
+        act = np.minimum(np.maximum(raw, -1.0), 1.0)
+        act += 1.0
+        act *= 0.5
+        act *= self.span
+        return raw, np.add(self.low, act, out=act)

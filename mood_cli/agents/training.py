@@ -11,14 +11,23 @@ import torch
 from torch import Tensor
 
 from mood_cli.agents.base import RolloutAgent
-from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.agents.policy import GaussianPolicy, PolicyActor
 from mood_cli.agents.ppo import PPO, PPOConfig
 from mood_cli.agents.reinforce import Reinforce, ReinforceConfig
 from mood_cli.core.errors import MoodError
 from mood_cli.core.rng import RngStream
-from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch, JointStep, rollout, rollout_together, step_each
+from mood_cli.envs.rollouts import (
+    BatchEnv,
+    EpisodeBatch,
+    JointStep,
+    rollout,
+    rollout_arrays,
+    rollout_together,
+    step_each,
+)
 
-__all__ = ["TrainLoop", "make_agent", "ALGOS", "episode_seed", "train_together", "StreamPolicy", "OnBatch"]
+__all__ = ["TrainLoop", "ArrayTrainLoop", "make_agent", "ALGOS", "episode_seed", "train_together", "StreamPolicy",
+           "OnBatch"]
 
 ALGOS: dict[str, tuple[type, type]] = {"reinforce": (Reinforce, ReinforceConfig), "ppo": (PPO, PPOConfig)}
 #: ``on_batch(episodes_done, batch, stats)``, called after every update
@@ -70,14 +79,26 @@ class TrainLoop:
                                 "lower the learning rate")
         return stats
 
+    def rollout(self, n: int, seed: int) -> EpisodeBatch:
+        return rollout(self.env, self.agent.policy, n, seed, device=self.device)
+
     def run(self, on_batch: OnBatch, start: int = 0) -> None:
         done = start
         while done < self.episodes:
             n = self.batch_size(done)
-            batch = rollout(self.env, self.agent.policy, n, episode_seed(self.seed, done), device=self.device)
+            batch = self.rollout(n, episode_seed(self.seed, done))
             stats = self.learn(done, batch)
             done += n
             on_batch(done, batch, stats)
+
+
+class ArrayTrainLoop(TrainLoop):
+    """:class:`TrainLoop` in an env that steps numpy arrays (:class:`~mood_cli.envs.rollouts.ArrayEnv`, the
+    real envs), rolled out by :func:`~mood_cli.envs.rollouts.rollout_arrays` with a :class:`PolicyActor`:
+    the same batches bit for bit at a fraction of the per-step cost (``mood collect``)."""
+
+    def rollout(self, n: int, seed: int) -> EpisodeBatch:
+        return rollout_arrays(self.env, PolicyActor(self.agent.policy), n, seed)
 
 
 class StreamPolicy:

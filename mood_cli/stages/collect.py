@@ -9,7 +9,7 @@ The same seed gives the same data set bytes whatever ``--threads`` says: torch's
 split differently over several threads (a last-bit difference that REINFORCE's updates amplify
 over hundreds of episodes), so collect runs its policy math on one thread and restores the
 setting after. Each batch runs in :func:`~mood_cli.envs.rollouts.rollout_arrays` with
-:class:`PolicyActor`: the policy's float32 operations in the same order on numpy arrays, so the
+:class:`~mood_cli.agents.policy.PolicyActor`: the policy's float32 operations in the same order on numpy arrays, so the
 bytes are those of the generic torch rollout at a fraction of its per-step cost. The bytes also
 depend on the releases of MuJoCo, torch and numpy, recorded in the
 ``versions`` attribute (``constraints.txt`` pins the documented ones).
@@ -19,29 +19,25 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from torch import Tensor
 
-from mood_cli.agents.base import RolloutAgent
-from mood_cli.agents.policy import GaussianPolicy
-from mood_cli.agents.training import episode_seed, make_agent
+from mood_cli.agents.training import ArrayTrainLoop, make_agent
 from mood_cli.core.artifacts import check_output_path, provenance, versions
 from mood_cli.core.errors import MoodError
 from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, save_dataset
 from mood_cli.envs.grid import GRID_ID, exhaustive_transitions
 from mood_cli.envs.real import RealEnv, env_facts, resolve_env
-from mood_cli.envs.rollouts import EpisodeBatch, rollout_arrays
+from mood_cli.envs.rollouts import EpisodeBatch
 from mood_cli.stages.configs import CollectConfig
 
-__all__ = ["CollectConfig", "CollectResult", "PolicyActor", "run_collect"]
+__all__ = ["CollectConfig", "CollectResult", "run_collect"]
 
 
 @dataclass
@@ -63,50 +59,6 @@ def one_thread() -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
-
-
-class PolicyActor:
-    """``policy.to_env(policy.sample(obs))`` on a numpy batch, the same float32 values bit for bit.
-
-    Built once per rollout (the policy changes only between rollouts), it computes the rollout's
-    constants once: ``sqrt(var + 1e-8)`` of the normaliser, ``exp(log_std)`` and ``high - low``, each
-    the same torch op on the same values, and detaches the weights (no autograd per step). Per step
-    the element-wise float32 steps run in numpy, whose IEEE add, subtract, multiply, divide, min and
-    max round as torch's do: the normaliser, ``torch.normal``'s own ``eps * std + mu`` on a
-    ``torch.randn`` draw of the global generator (the draw ``torch.normal`` makes, without its
-    ``std >= 0`` check), and the squash to the bounds. The layers (matmuls, ``tanh``) stay in torch.
-    """
-
-    def __init__(self, policy: GaussianPolicy) -> None:
-        with torch.no_grad():
-            norm = policy.norm
-            self.mean = norm.mean.numpy().copy()
-            self.scale = torch.sqrt(norm.var + 1e-8).numpy()
-            self.clip = float(norm.clip)
-            self.std = policy.log_std.exp().numpy()
-            self.low, self.span = policy.low.numpy().copy(), (policy.high - policy.low).numpy()
-        self.layers = [(torch._C._nn.linear, (m.weight.detach(), m.bias.detach())) if isinstance(m, torch.nn.Linear)
-                       else (Tensor.tanh_, ()) if isinstance(m, torch.nn.Tanh) else (m.forward, ()) for m in policy.mu]
-        self.generic = any(fn is not torch._C._nn.linear and fn is not Tensor.tanh_ for fn, _ in self.layers)
-
-    def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # torch-allocated, as the normaliser's output was, for the first matmul
-        x: Tensor = torch.empty(obs.shape, dtype=torch.float32)
-        z = x.numpy()
-        np.subtract(obs, self.mean, out=z)
-        np.divide(z, self.scale, out=z)
-        np.minimum(np.maximum(z, -self.clip, out=z), self.clip, out=z)
-        with torch.no_grad() if self.generic else contextlib.nullcontext():
-            for fn, args in self.layers:
-                x = fn(x, *args)
-        raw = torch.randn(x.shape, dtype=x.dtype).numpy()
-        raw *= self.std
-        raw += x.numpy()
-        act = np.minimum(np.maximum(raw, -1.0), 1.0)
-        act += 1.0
-        act *= 0.5
-        act *= self.span
-        return raw, np.add(self.low, act, out=act)
 
 
 def run_collect(cfg: CollectConfig) -> CollectResult:
@@ -151,7 +103,7 @@ def _collect(cfg: CollectConfig, env_id: str, out: Path) -> CollectResult:
 
     t0 = time.time()
     with run.progress(f"collect {env_id}", cfg.episodes) as bar:
-        _play(env, agent, cfg, record)
+        ArrayTrainLoop(env, agent, cfg.episodes, cfg.seed).run(record)
     elapsed = time.time() - t0
     env.close()
     cat = {k: np.concatenate(v) for k, v in chunks.items()}
@@ -167,21 +119,6 @@ def _collect(cfg: CollectConfig, env_id: str, out: Path) -> CollectResult:
                         float(np.mean(returns[-100:])), len(data) / max(elapsed, 1e-9))
     run.finish(res)
     return res
-
-
-def _play(env: RealEnv, agent: RolloutAgent, cfg: CollectConfig,
-          on_batch: Callable[[int, EpisodeBatch, dict[str, float]], None]) -> None:
-    """:class:`~mood_cli.agents.training.TrainLoop`'s schedule and checks on :func:`rollout_arrays`."""
-    done = 0
-    while done < cfg.episodes:
-        n = min(cfg.batch_episodes, cfg.episodes - done)
-        batch = rollout_arrays(env, PolicyActor(agent.policy), n, episode_seed(cfg.seed, done))
-        stats = agent.update(batch)
-        for k, v in stats.items():
-            if k.endswith("loss") and not math.isfinite(v):
-                raise MoodError(f"training diverged at episode {done + n} ({k} = {v}): lower the learning rate")
-        done += n
-        on_batch(done, batch, stats)
 
 
 def _collect_exhaustive(cfg: CollectConfig, out: Path) -> CollectResult:
