@@ -89,8 +89,8 @@ def overrides(cfg: Any) -> dict[str, Any]:
             if "sets" in f.metadata and getattr(cfg, f.name) is not None}
 
 
-def parse_ints(text: str, what: str = "values", example: str = "1,5,10") -> tuple[int, ...]:
-    """Comma-separated positive integers: ``"1,5,10"`` -> ``(1, 5, 10)``; ``what`` names them in errors.
+def parse_ints(text: str, what: str = "values", example: str = "1,5,10", low: int = 1) -> tuple[int, ...]:
+    """Comma-separated integers of at least ``low``: ``"1,5,10"`` -> ``(1, 5, 10)``; ``what`` names them in errors.
 
     >>> parse_ints("1,5,10")
     (1, 5, 10)
@@ -99,8 +99,8 @@ def parse_ints(text: str, what: str = "values", example: str = "1,5,10") -> tupl
         values = tuple(int(t) for t in text.split(","))
     except ValueError:
         raise MoodError(f"{what} '{text}' must be comma-separated integers, e.g. {example}") from None
-    if not values or min(values) < 1:
-        raise MoodError(f"{what} '{text}' must be positive")
+    if not values or min(values) < low:
+        raise MoodError(f"{what} '{text}' must be " + ("positive" if low == 1 else f"at least {low}"))
     return values
 
 
@@ -110,12 +110,9 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     >>> parse_seeds("0,1,2")
     (0, 1, 2)
     """
-    try:
-        values = tuple(int(t) for t in text.split(","))
-    except ValueError:
-        raise MoodError(f"seeds '{text}' must be comma-separated integers, e.g. 0,1,2") from None
-    if min(values) < 0 or len(set(values)) < len(values):
-        raise MoodError(f"seeds '{text}' must be distinct and not negative")
+    values = parse_ints(text, "seeds", "0,1,2", low=0)
+    if len(set(values)) < len(values):
+        raise MoodError(f"seeds '{text}' must be distinct")
     return values
 
 
