@@ -38,7 +38,7 @@ from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.real import resolve_env
-from mood_cli.envs.restore import RESTORE_TOL, Simulator, check_restoration, restorable
+from mood_cli.envs.restore import RESTORE_TOL, Simulator, check_restoration
 from mood_cli.graphs.format import REWARD, next_name
 from mood_cli.models.counterfactual import block_log_prob
 from mood_cli.models.worlds import WorldModel, load_world
@@ -241,10 +241,9 @@ def _support_split(cfg: CounterfactualConfig, sw: FlowWorld, sblob: dict, data: 
             "in_support": int(cols["in_support"].sum())}
 
 
-def _truth(env_id: str, cols: dict[str, np.ndarray]) -> dict[str, Any]:
+def _truth(sim: Simulator, cols: dict[str, np.ndarray]) -> dict[str, Any]:
     """The simulator's answer from each restored state (added to ``cols``) and each split's errors."""
     s, a, s2, r = (cols[k] for k in ("observations", "actions", "next_observations", "rewards"))
-    sim = Simulator(env_id)
     try:
         ok, err = check_restoration(sim, s, a, s2, r)
         t_s2, t_r, t_ok = sim.step(cols["cf_observations"], cols["cf_actions"])
@@ -303,8 +302,8 @@ def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
                         "of the tuple to abduct the noise from): pass --query interventional, or a flow world")
     names, state_action = variable_names(blob)
     do = parse_do(cfg.do, names, state_action, facts, cfg.query)
-    if cfg.truth:
-        restorable(env_id)
+    sim = Simulator(env_id) if cfg.truth else None  # refuses an env it cannot restore, before any work
+    if sim is not None:
         late = [names[i] for i in do if i >= len(state_action)]
         if late:
             raise MoodError(f"--truth steps the simulator from (s*, a*): it cannot hold {', '.join(late)} fixed; "
@@ -324,7 +323,7 @@ def run_counterfactual(cfg: CounterfactualConfig) -> CounterfactualResult:
         summary["answer_below_c"] = int((lp < c).sum())
     if support_world is not None:
         summary.update(_support_split(cfg, support_world, support_blob, data, cols, device))
-    if cfg.truth:
-        summary.update(_truth(env_id, cols))
+    if sim is not None:
+        summary.update(_truth(sim, cols))
     _write(cfg, out, env_id, names, cols, summary)
     return CounterfactualResult(out, summary)
