@@ -1,12 +1,15 @@
 """Counterfactual s' and r against the simulator, for every world kind, on the MuJoCo envs.
 
     python bench/counterfactuals.py [--envs InvertedPendulum Hopper Walker2d HalfCheetah] [--rows 2000] [--max-rows N]
+    python bench/counterfactuals.py --workflow runs/fast [--replicate 0]   # the workflow's worlds, nothing fitted
 
 Per env, at the fast preset's model budgets of examples/Makefile (collect 3000 episodes, the low split
 capped at 100,000 transitions; flows 100 epochs, mappers and MLPs 50, MOPO at most 50), the script fits
-MOOD-CRL (flow with the env's graph), MOOD-RL (``fit-flow --no-graph``), the MLP (delta target; the next-state
-target too where ``mood fit-mapper --help`` lists ``--target``) and MOPO, each stage skipped when its file
-exists. It then asks ``mood counterfactual --truth`` on a seeded sample of ``--rows`` factual rows of the
+MOOD-CRL (flow with the env's graph), MOOD-RL (``fit-flow --no-graph``), the MLP (``--target delta`` and
+``--target next``) and MOPO, each stage skipped when its file exists. ``--workflow ROOT`` links the data, the low
+split and the seven low-split models of the workflow's replicate ``--replicate`` (``ROOT/ENV/rR/``, built by its
+``eval_model`` or ``worlds`` target) instead, so the benchmark scores the policy grid's own worlds.
+It then asks ``mood counterfactual --truth`` on a seeded sample of ``--rows`` factual rows of the
 training data, once with uniform random alternative actions and once with another row's action
 (``shuffled``), for MOOD-CRL and MOOD-RL's counterfactual and interventional answers and every baseline's
 interventional one, all with the MOOD-CRL world's ``log p(s*, a*)`` as the in-support split. "factual s'"
@@ -58,22 +61,37 @@ def sh(args: list[str], log: Path) -> float:
     return time.time() - t
 
 
-def has_next_target() -> bool:
-    out = subprocess.run([*MOOD, "fit-mapper", "--help"], capture_output=True, text=True, cwd=ROOT).stdout
-    return "--target" in out
+#: (label, world file stem, query) of every answer scored.
+ANSWERS = (("MOOD-CRL (counterfactual)", "world-crl", "counterfactual"),
+           ("MOOD-CRL (interventional)", "world-crl", "interventional"),
+           ("MOOD-RL (counterfactual)", "world-rl", "counterfactual"),
+           ("MOOD-RL (interventional)", "world-rl", "interventional"),
+           ("MLP delta (interventional)", "world-mlp", "interventional"),
+           ("MLP next (interventional)", "world-mlp-next", "interventional"),
+           ("MOPO (interventional)", "world-mopo", "interventional"))
+#: The benchmark's files of one env -> the workflow replicate's (ENV/rR/...) they link to under --workflow.
+WORKFLOW_FILES = {"data.h5": "data.h5", "low.h5": "low.h5",
+                  **{f"models/{k}.pt": f"models/{k}-low.pt"
+                     for k in ("flow-crl", "flow-rl", "world-crl", "world-rl", "world-mlp", "world-mlp-next",
+                               "world-mopo")}}
 
 
-def answers(next_target: bool) -> list[tuple[str, str, str]]:
-    """(label, world file stem, query) of every answer scored."""
-    rows = [("MOOD-CRL (counterfactual)", "world-crl", "counterfactual"),
-            ("MOOD-CRL (interventional)", "world-crl", "interventional"),
-            ("MOOD-RL (counterfactual)", "world-rl", "counterfactual"),
-            ("MOOD-RL (interventional)", "world-rl", "interventional"),
-            ("MLP delta (interventional)", "world-mlp", "interventional")]
-    if next_target:
-        rows.append(("MLP next (interventional)", "world-mlp-next", "interventional"))
-    rows.append(("MOPO (interventional)", "world-mopo", "interventional"))
-    return rows
+def link_workflow(env: str, root: Path, workflow: Path, replicate: int) -> None:
+    """Link a workflow replicate's data, low split and low-split worlds into ``root/env`` (nothing is fitted)."""
+    src = workflow / env / f"r{replicate}"
+    missing = [str(src / v) for v in WORKFLOW_FILES.values() if not (src / v).exists()]
+    if missing:
+        sys.exit(f"error: {missing[0]} does not exist ({len(missing)} files missing): build them with "
+                 f"`snakemake -s workflow/Snakefile --cores 2 {src}/eval-low.json --config preset=... envs=[{env}] "
+                 f"replicates=[{replicate}]`, or leave out --workflow to fit the benchmark's own")
+    for mine, theirs in WORKFLOW_FILES.items():
+        link = root / env / mine
+        link.parent.mkdir(parents=True, exist_ok=True)
+        if link.is_symlink() or link.exists():
+            if link.resolve() == (src / theirs).resolve():
+                continue
+            sys.exit(f"error: {link} exists and is not {src / theirs}: remove {root / env} to rerun from --workflow")
+        link.symlink_to((src / theirs).resolve())
 
 
 BASELINES = ("MLP delta (interventional)", "MLP next (interventional)", "MOPO (interventional)")
@@ -84,8 +102,7 @@ def tag(max_rows: int) -> str:
     return "" if max_rows == MAX_ROWS else f"-{max_rows}"
 
 
-def fit_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, log: Path,
-            times: dict[str, float]) -> None:
+def fit_env(env: str, root: Path, max_rows: int, rows: int, log: Path, times: dict[str, float]) -> None:
     d, models = root / env, root / env / f"models{tag(max_rows)}"
     low = d / f"low{tag(max_rows)}.h5"
     models.mkdir(parents=True, exist_ok=True)
@@ -98,11 +115,8 @@ def fit_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, l
                                    "--epochs", str(MAPPER_EPOCHS), "-q"]),
         (models / "world-mlp.pt", ["fit-mapper", str(low), "--kind", "mlp", "--epochs", str(MAPPER_EPOCHS), "-q"]),
         (models / "world-mopo.pt", ["fit-mapper", str(low), "--kind", "mopo", "--epochs", str(MAPPER_EPOCHS), "-q"]),
-    ]
-    if next_target:
-        steps.append((models / "world-mlp-next.pt", ["fit-mapper", str(low), "--kind", "mlp", "--target",
-                                                     "next", "--epochs", str(MAPPER_EPOCHS), "-q"]))
-    steps += [
+        (models / "world-mlp-next.pt", ["fit-mapper", str(low), "--kind", "mlp", "--target", "next",
+                                        "--epochs", str(MAPPER_EPOCHS), "-q"]),
         (models / "flow-rl.pt", ["fit-flow", str(low), "--no-graph", "--epochs", str(FLOW_EPOCHS), "-q"]),
         (models / "world-rl.pt", ["fit-mapper", str(low), "--flow", str(models / "flow-rl.pt"),
                                   "--epochs", str(MAPPER_EPOCHS), "-q"]),
@@ -112,14 +126,14 @@ def fit_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, l
             times[f"{env} {out.stem}"] = sh([*MOOD, *args, "-o", str(out)], log)
             print(f"{env}: {out.name} in {times[f'{env} {out.stem}']:.0f} s", flush=True)
         if out.name.startswith("world-"):
-            query_env(env, root, max_rows, rows, next_target, times)
+            query_env(env, root, max_rows, rows, times)
 
 
-def query_env(env: str, root: Path, max_rows: int, rows: int, next_target: bool, times: dict[str, float]) -> None:
+def query_env(env: str, root: Path, max_rows: int, rows: int, times: dict[str, float]) -> None:
     """Every answer's queries whose world exists and whose output does not."""
     d, t = root / env, tag(max_rows)
     (d / f"queries{t}").mkdir(exist_ok=True)
-    for label, stem, query in answers(next_target):
+    for label, stem, query in ANSWERS:
         if not (d / f"models{t}" / f"{stem}.pt").exists():
             continue
         for src in SOURCES:
@@ -164,7 +178,7 @@ def query_folder(root: Path, env: str) -> Path | None:
     return None
 
 
-def report(root: Path, next_target: bool) -> None:
+def report(root: Path) -> None:
     found = {e: query_folder(root, e) for e in ("InvertedPendulum", "Hopper", "Walker2d", "HalfCheetah")}
     folders = {(e if q.name == "queries" else f"{e} ({q.name[8:]} rows)"): q for e, q in found.items() if q}
     envs = list(folders)
@@ -174,7 +188,7 @@ def report(root: Path, next_target: bool) -> None:
     table, curves, goal = [], {}, {}
     for env in envs:
         pooled: dict[str, dict[str, np.ndarray]] = {}
-        for label, stem, q in answers(next_target):
+        for label, stem, q in ANSWERS:
             files = [folders[env] / f"{stem}-{q}-{s}.h5" for s in SOURCES]
             if not all(f.exists() for f in files):
                 continue
@@ -265,24 +279,28 @@ def main() -> None:
     ap.add_argument("--root", default="runs/counterfactuals")
     ap.add_argument("--max-rows", type=int, default=MAX_ROWS,
                     help="cap of the training split (the fast preset's 100,000; a smaller cap is a reduced run)")
+    ap.add_argument("--workflow", help="a workflow root (e.g. runs/fast): link its replicate's data and low-split "
+                    "worlds instead of fitting them (the fast preset's budgets, every option of its config)")
+    ap.add_argument("--replicate", type=int, default=0, help="the workflow replicate --workflow links (default 0)")
     ap.add_argument("--report-only", action="store_true")
     args = ap.parse_args()
     os.nice(10)
     torch.set_num_threads(1)
     root = ROOT / args.root
     root.mkdir(parents=True, exist_ok=True)
-    next_target = has_next_target()
     times: dict[str, float] = {}
     if not args.report_only:
         for env in args.envs:
             log = root / env / "bench.log"
             log.parent.mkdir(parents=True, exist_ok=True)
-            fit_env(env, root, args.max_rows, args.rows, next_target, log, times)
+            if args.workflow:
+                link_workflow(env, root, ROOT / args.workflow, args.replicate)
+            fit_env(env, root, args.max_rows, args.rows, log, times)
         timing = root / "report" / "times.json"
         timing.parent.mkdir(exist_ok=True)
         old = json.loads(timing.read_text()) if timing.exists() else {}
         timing.write_text(json.dumps({**old, **{k: round(v, 1) for k, v in times.items()}}, indent=1))
-    report(root, next_target)
+    report(root)
 
 
 if __name__ == "__main__":
