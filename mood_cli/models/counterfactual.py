@@ -20,11 +20,11 @@ its ancestors) is, in the three steps of the structural-causal-model literature:
 
 The identity intervention (``v = x_I``) returns the factual tuple (up to the flow's round-off), and the
 non-descendants of ``I`` are copied, so they are exact. Only the flow's data-space maps (``encode``,
-``decode``, ``log_prob``) and its ``adjacency`` are used. A flow without a graph is treated as masked by
-the complete DAG (every earlier variable a parent of every later one, :mod:`mood_cli.graphs.complete`):
-the same procedure, one variable per generation; it is the structural counterfactual only where the flow
-is triangular in that order (a flow fitted with a graph file is; the alternating orders of ``--no-graph``
-are not).
+``decode``, ``log_prob``) and its ``adjacency`` are used: a graph file's, or for ``--no-graph`` the complete
+time-ordered DAG's (:mod:`mood_cli.graphs.complete`). A flow without an adjacency (the unmasked ablation,
+``--order alternating``) is treated as masked by the complete DAG (every earlier variable a parent of every
+later one): the same procedure, one variable per generation, though its alternating layers are not
+triangular in that order, so it is then not the structural counterfactual.
 
 The interventional query (no factual tuple) is a world's own prediction from ``(s*, a*)``
 (:meth:`~mood_cli.models.worlds.base.WorldModel.interventional`). :func:`block_log_prob` gives the
@@ -114,8 +114,8 @@ def block_log_prob(flow: TupleFlow, x: Tensor, block: int) -> Tensor:
     .. math:: \log p(x_{1..k}) = \sum_{i \le k} \log \mathcal N(u_i; 0, 1)
               + \log \left| \partial u_i / \partial x_i \right|
 
-    (the remaining columns of ``x`` do not matter). Needs a flow fitted with a graph: without one the
-    layers' alternating orders mix the block with the rest.
+    (the remaining columns of ``x`` do not matter). Needs a masked flow (a graph file's or the complete
+    DAG's): the unmasked ablation's alternating orders mix the block with the rest.
     """
     if flow.adjacency is None:
         raise ValueError("a flow without a graph has no factor log p(s, a)")
