@@ -2,6 +2,7 @@
 
     python scripts/model_accuracy.py runs/accuracy [--split other] [--horizons 1,5,10,25,50]
     python scripts/model_accuracy.py runs/fast        # the workflow's eval_model target: its replicates ENV/rR/
+    python scripts/model_accuracy.py runs/fast --stat s_median   # the median over starts instead of the mean
     python scripts/model_accuracy.py DATA.h5 --factors WORLD.pt...
 
 For every env, direction (low -> medium, medium -> low) and world, the mean and the spread (min-max) over the
@@ -28,10 +29,14 @@ DIRECTIONS = {"low": "low -> medium", "medium": "medium -> low"}
 DATA_SEED = re.compile(r"(?:seed|r)(\d+)")  # scripts/model_accuracy.sh's ENV/seedS/, the workflow's ENV/rR/
 
 
-def collect_rows(root: Path, split: str) -> dict[tuple[str, str, str, int], list[tuple[int, float]]]:
-    """(env, direction, world, H) -> [(seed, s' MAE), ...] from every ``ENV/seedS/eval-Q/results.csv`` (or a
-    workflow replicate's ``ENV/rS/eval-Q/results.csv``: replicate S collected its data with seed S)."""
-    out: dict[tuple[str, str, str, int], list[tuple[int, float]]] = defaultdict(list)
+Rows = dict[tuple[str, str, str, int], list[tuple[int, float]]]
+
+
+def collect_rows(root: Path, split: str, stat: str = "s_mae") -> Rows:
+    """(env, direction, world, H) -> [(seed, s' error), ...] from every ``ENV/seedS/eval-Q/results.csv`` (or a
+    workflow replicate's ``ENV/rS/eval-Q/results.csv``: replicate S collected its data with seed S); ``stat`` is
+    the column: ``s_mae`` (the mean over starts), ``s_median`` or ``s_p90``."""
+    out: Rows = defaultdict(list)
     for path in sorted(root.glob("*/*/eval-*/results.csv")):
         hit = DATA_SEED.fullmatch(path.parts[-3])
         if hit is None:
@@ -40,7 +45,7 @@ def collect_rows(root: Path, split: str) -> dict[tuple[str, str, str, int], list
         with open(path, newline="") as f:
             for r in csv.DictReader(f):
                 if r["split"] == split and r["measure"] == "open_loop":
-                    out[(env, DIRECTIONS.get(q, q), r["world"], int(r["horizon"]))].append((seed, float(r["s_mae"])))
+                    out[(env, DIRECTIONS.get(q, q), r["world"], int(r["horizon"]))].append((seed, float(r[stat])))
     return out
 
 
@@ -77,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("root", type=Path)
     ap.add_argument("--split", default="other", choices=("train", "other"))
     ap.add_argument("--horizons", default="1,5,10,25,50")
+    ap.add_argument("--stat", default="s_mae", choices=("s_mae", "s_median", "s_p90"),
+                    help="the per-start statistic: the mean (default), the median or the 90th percentile")
     ap.add_argument("--factors", nargs="+", help="flow world checkpoints; ROOT is then a data set")
     args = ap.parse_args(argv)
     if args.factors:
@@ -85,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             print(w, " ".join(f"{k} {v:.3f}" for k, v in factor_shares(data, w).items()))
         return 0
     horizons = [int(h) for h in args.horizons.split(",")]
-    rows = collect_rows(args.root, args.split)
+    rows = collect_rows(args.root, args.split, args.stat)
     if not rows:
         print(f"error: no eval-*/results.csv under {args.root}: run scripts/model_accuracy.sh first", file=sys.stderr)
         return 2
@@ -93,8 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     for env, direction in groups:
         worlds = list(dict.fromkeys(w for e, d, w, _ in rows if (e, d) == (env, direction)))
         seeds = sorted({s for (e, d, _, _), v in rows.items() if (e, d) == (env, direction) for s, _ in v})
-        print(f"\n{env}, {direction}, {args.split} split, data seeds {', '.join(map(str, seeds))}: open-loop MAE "
-              "of s' at step H, mean (min-max) over seeds\n")
+        what = {"s_mae": "MAE", "s_median": "median error", "s_p90": "90th-percentile error"}[args.stat]
+        print(f"\n{env}, {direction}, {args.split} split, data seeds {', '.join(map(str, seeds))}: open-loop {what} "
+              "of s' at step H over the starts, mean (min-max) over seeds\n")
         print("| world | " + " | ".join(f"H={h}" for h in horizons) + " |")
         print("|---|" + "---|" * len(horizons))
         for w in worlds:

@@ -57,8 +57,10 @@ def test_open_loop_error_replays_the_data_s_actions_from_its_state(setup):
     with torch.no_grad():
         for k in range(3):
             s, r, _ = world.predict_mean(s, torch.as_tensor(data.actions[pick + k]))
-    want = (s - torch.as_tensor(data.next_observations[pick + 2])).abs().mean().item()
-    assert e["starts"] == 20 and e["s_mae"] == pytest.approx(want, rel=1e-6)
+    per_start = (s - torch.as_tensor(data.next_observations[pick + 2])).abs().mean(1).numpy()
+    assert e["starts"] == 20 and e["s_mae"] == pytest.approx(per_start.mean(), rel=1e-6)
+    assert e["s_median"] == pytest.approx(np.median(per_start), rel=1e-6)
+    assert e["s_p90"] == pytest.approx(np.quantile(per_start, 0.9), rel=1e-6)
     assert e["r_mae"] == pytest.approx((r - torch.as_tensor(data.rewards[pick + 2])).abs().mean().item(), rel=1e-6)
 
 
@@ -73,6 +75,9 @@ def test_eval_model_writes_tables_plot_json_and_a_run_folder(setup):
     assert {r["kind"] for r in rows} == {"MOOD-CRL (delta)", "MLP"}
     assert all(float(r["s_mae"]) > 0 for r in rows)
     assert (out / "results.png").stat().st_size > 1000 and "| CRL |" in (out / "results.md").read_text()
+    ol = [r for r in rows if r["measure"] == "open_loop"]
+    assert all(0 < float(r["s_median"]) <= float(r["s_p90"]) for r in ol)
+    assert "| CRL | other |" in (out / "results.md").read_text()  # the medians' table
     blob = json.loads(js.read_text())
     assert len(blob["rows"]) == len(rows) and blob["provenance"]["stage"] == "eval-model"
     assert (setup["dir"] / "eval_run" / "result.json").is_file()

@@ -186,6 +186,10 @@ def test_the_eval_model_target_fits_the_five_worlds_and_scores_them(tmp_path):
     spec.loader.exec_module(accuracy)
     table = accuracy.collect_rows(tmp_path / "runs" / "tiny", "other")
     assert [seed for seed, _ in table[("InvertedPendulum", "low -> medium", "MOOD-CRL", 5)]] == [1]
+    medians = accuracy.collect_rows(tmp_path / "runs" / "tiny", "other", "s_median")
+    want = [float(r["s_median"]) for r in rows if (r["world"], r["split"], r["measure"], r["horizon"])
+            == ("MOOD-CRL", "other", "open_loop", "5")]
+    assert [v for _, v in medians[("InvertedPendulum", "low -> medium", "MOOD-CRL", 5)]] == want
 
 
 def fit_flow_processes(marker: str) -> list[int]:

@@ -13,7 +13,9 @@ For each world and each split (``data``: the training split; ``other``: the out-
   :math:`\mathrm{mean}_i |\hat s_H - s'_{t+H-1}|` and :math:`|\hat r_{H-1} - r_{t+H-1}|` (averaged over the
   state's dimensions and the starts). Point predictions (``predict_mean``): no sampling, no MOPO penalty.
   A non-finite or exploded prediction is replaced as a ``ModelEnv`` does (``s' = s``, ``r = 0``) and counted
-  in ``unusable``.
+  in ``unusable``. Beside that mean, the median and the 90th percentile over the starts of each start's
+  error :math:`e_t = \mathrm{mean}_i |\hat s_H - s'_{t+H-1}|_i` (``s_median``, ``s_p90``): a few diverging
+  rollouts can carry a mean that says little about the typical one.
 
 Writes ``results.md``, ``results.csv`` (one row per world, split and horizon) and ``results.png`` (error
 against H, one line per world, one panel per split) into the output folder, with a run folder beside it.
@@ -85,7 +87,8 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
     run = consecutive_run(data) if run is None else run
     ok = np.flatnonzero(run >= horizon)
     if len(ok) == 0:
-        return {"starts": 0, "s_mae": float("nan"), "r_mae": float("nan"), "unusable": float("nan")}
+        return {"starts": 0, "s_mae": float("nan"), "r_mae": float("nan"), "unusable": float("nan"),
+                "s_median": float("nan"), "s_p90": float("nan")}
     rng = np.random.default_rng(seed)
     pick = np.sort(rng.choice(ok, size=min(starts, len(ok)), replace=False))
     s = torch.as_tensor(data.observations[pick], device=device)  # only the start rows go to the device
@@ -99,8 +102,10 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
     last = pick + horizon - 1
     s_true = torch.as_tensor(data.next_observations[last], device=device)
     r_true = torch.as_tensor(data.rewards[last], device=device)
+    per_start = (s - s_true).abs().mean(1).double().cpu().numpy()
     return {"starts": len(pick), "s_mae": (s - s_true).abs().mean().item(), "r_mae": (r - r_true).abs().mean().item(),
-            "unusable": unusable.float().mean().item()}
+            "unusable": unusable.float().mean().item(), "s_median": float(np.median(per_start)),
+            "s_p90": float(np.quantile(per_start, 0.9))}
 
 
 def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
@@ -164,7 +169,7 @@ def _measure(cfg: EvalModelConfig, label: str, blob: dict[str, Any], splits: dic
         one = one_step_errors(world, d, cfg.rows, device)
         rows.append({"world": label, "kind": kind, "split": name, "measure": "one_step", "horizon": 1,
                      "starts": one["rows"], "s_mae": one["s_next_mae"], "r_mae": one["reward_mae"],
-                     "unusable": 1 - one["finite_fraction"]})
+                     "unusable": 1 - one["finite_fraction"], "s_median": float("nan"), "s_p90": float("nan")})
         for h in cfg.horizons:
             e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name])
             rows.append({"world": label, "kind": kind, "split": name, "measure": "open_loop", "horizon": h, **e})
@@ -184,6 +189,13 @@ def _markdown(rows: list[dict[str, Any]], horizons: tuple[int, ...]) -> str:
         ol = [keyed[(world, split, "open_loop", h)] for h in horizons]
         cells = [f"{e['s_mae']:.4g} / {e['r_mae']:.4g}" for e in ol]
         md.write(f"| {world} | {kind} | {split} | {one['s_mae']:.4g} / {one['r_mae']:.4g} | {' | '.join(cells)} |\n")
+    md.write("\nThe open-loop error of s' over the starts: median / 90th percentile of each start's error\n\n")
+    head = " | ".join(f"H={h}" for h in horizons)
+    md.write(f"| world | split | {head} |\n|---|---|{'---|' * len(horizons)}\n")
+    for world, split in dict.fromkeys((r["world"], r["split"]) for r in rows):
+        cells = [f"{e['s_median']:.4g} / {e['s_p90']:.4g}"
+                 for e in (keyed[(world, split, "open_loop", h)] for h in horizons)]
+        md.write(f"| {world} | {split} | {' | '.join(cells)} |\n")
     return md.getvalue()
 
 
