@@ -76,21 +76,27 @@ WORKFLOW_FILES = {"data.h5": "data.h5", "low.h5": "low.h5",
                                "world-mopo")}}
 
 
+def fail(message: str) -> None:
+    """One ``error:`` line on stderr and exit code 2, as the mood CLI does for bad input."""
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def link_workflow(env: str, root: Path, workflow: Path, replicate: int) -> None:
     """Link a workflow replicate's data, low split and low-split worlds into ``root/env`` (nothing is fitted)."""
     src = workflow / env / f"r{replicate}"
     missing = [str(src / v) for v in WORKFLOW_FILES.values() if not (src / v).exists()]
     if missing:
-        sys.exit(f"error: {missing[0]} does not exist ({len(missing)} files missing): build them with "
-                 f"`snakemake -s workflow/Snakefile --cores 2 {src}/eval-low.json --config preset=... envs=[{env}] "
-                 f"replicates=[{replicate}]`, or leave out --workflow to fit the benchmark's own")
+        fail(f"{missing[0]} does not exist ({len(missing)} files missing): build them with "
+             f"`snakemake -s workflow/Snakefile --cores 2 {src}/eval-low.json --config preset=... envs=[{env}] "
+             f"replicates=[{replicate}]`, or leave out --workflow to fit the benchmark's own")
     for mine, theirs in WORKFLOW_FILES.items():
         link = root / env / mine
         link.parent.mkdir(parents=True, exist_ok=True)
         if link.is_symlink() or link.exists():
             if link.resolve() == (src / theirs).resolve():
                 continue
-            sys.exit(f"error: {link} exists and is not {src / theirs}: remove {root / env} to rerun from --workflow")
+            fail(f"{link} exists and is not {src / theirs}: remove {root / env} to rerun from --workflow")
         link.symlink_to((src / theirs).resolve())
 
 

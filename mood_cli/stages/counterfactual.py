@@ -132,8 +132,6 @@ def choose_actions(source: str, data: TransitionData, rows: np.ndarray, facts: d
     return policy.act(torch.as_tensor(data.observations[rows], dtype=torch.float32)).numpy()
 
 
-
-
 def _support_world(cfg: CounterfactualConfig, world: WorldModel, blob: dict, data: TransitionData
                    ) -> tuple[FlowWorld | None, dict | None]:
     if cfg.support is None:

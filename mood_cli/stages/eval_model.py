@@ -102,8 +102,9 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
     last = pick + horizon - 1
     s_true = torch.as_tensor(data.next_observations[last], device=device)
     r_true = torch.as_tensor(data.rewards[last], device=device)
-    per_start = (s - s_true).abs().mean(1).double().cpu().numpy()
-    return {"starts": len(pick), "s_mae": (s - s_true).abs().mean().item(), "r_mae": (r - r_true).abs().mean().item(),
+    err = (s - s_true).abs()
+    per_start = err.mean(1).double().cpu().numpy()
+    return {"starts": len(pick), "s_mae": err.mean().item(), "r_mae": (r - r_true).abs().mean().item(),
             "unusable": unusable.float().mean().item(), "s_median": float(np.median(per_start)),
             "s_p90": float(np.quantile(per_start, 0.9))}
 

@@ -24,8 +24,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mood_cli.core.artifacts import load_checkpoint
-from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds import load_world
 from mood_cli.models.worlds.model_env import ModelEnv
 
 __all__ = ["WorldEnv", "ENV_ID"]
@@ -40,8 +39,7 @@ class WorldEnv(gym.Env):
 
     def __init__(self, world: str | Path, logp_threshold: float | None = None,
                  max_episode_steps: int | None = None, device: str = "cpu", compile: bool = False) -> None:
-        blob = load_checkpoint(world, "world")
-        model = world_from_checkpoint(blob)
+        model, blob = load_world(world)
         c = logp_threshold if logp_threshold is not None else blob.get("logp_threshold")
         self.model_env = ModelEnv(model, blob["start_states"], float("-inf") if c is None else c,
                                   max_episode_steps, device, cut="bootstrap", compile=compile)
