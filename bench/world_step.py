@@ -1,13 +1,15 @@
 """World-model steps per second, batched, against the real MuJoCo env's steps per second.
 
-    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024] [--compile]
+    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024] [--compile] [--fused]
 
 Prints one table per env: steps/s of each model kind at each batch size and the ratio to the
 real env stepped with random actions (one env, gymnasium's own wrappers, in the same run: the
 mean of a reading just before and one just after the models, since this VM's speed drifts).
 With ``--compile`` each kind also gets a row for its step through ``torch.compile``
 (:mod:`mood_cli.models.compiled`, rows padded to a power of two; compile time not counted), and
-the largest difference from the eager step's next states and log-likelihoods.
+the largest difference from the eager step's next states and log-likelihoods. With ``--fused`` the flow
+worlds also get a row for ``train-policy --fused``'s step (:mod:`mood_cli.models.fused`: numba kernels up
+to ``FUSED_MAX_ROWS`` rows, the eager step above; compile time not counted), with the same difference.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from common import best_of, build_worlds, machine
 
 from mood_cli.envs.real import make_env
 from mood_cli.models.compiled import RowCompiled
+from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep
 
 T = TypeVar("T")
 
@@ -69,7 +72,21 @@ def time_step(world, starts: torch.Tensor, step: Callable, b: int) -> float:
         return best_of(lambda: step(s, a), repeat=5, number=3)
 
 
-def compiled_error(world, starts: torch.Tensor, step: RowCompiled, b: int) -> float:
+def fused_step(world) -> Callable:
+    """``world.step`` with the prediction of :class:`FusedFlowStep` up to ``FUSED_MAX_ROWS`` rows."""
+    fused = FusedFlowStep(world)
+    fused.warm_up()
+
+    def step(s: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        if len(s) > FUSED_MAX_ROWS:
+            return world.step(s, a)
+        nxt, r, logp, _ = fused(s, a)
+        return nxt, r, world.terminated(nxt), logp
+
+    return step
+
+
+def step_error(world, starts: torch.Tensor, step: Callable, b: int) -> float:
     s, a = batch(world, starts, b)
     with torch.inference_mode():
         world.generator = torch.Generator().manual_seed(0)
@@ -86,6 +103,7 @@ def main() -> None:
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 256, 1024])
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--compile", action="store_true", help="also time each world's step through torch.compile")
+    ap.add_argument("--fused", action="store_true", help="also time the flow worlds' step through numba kernels")
     args = ap.parse_args()
     print(f"machine: {machine()}")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="mood-bench-"))
@@ -100,11 +118,14 @@ def main() -> None:
                 steps = {kind: world.step}
                 if args.compile:
                     steps[f"{kind} compiled"] = RowCompiled(world.step)
+                if args.fused and kind.startswith("MOOD"):
+                    steps[f"{kind} fused"] = fused_step(world)
                 for name, step in steps.items():
                     for b in args.batches:
                         rates.setdefault(name, []).append(b / time_step(world, starts, step, b))
-                    if isinstance(step, RowCompiled):
-                        errors[name] = compiled_error(world, starts, step, max(args.batches))
+                    if name != kind:
+                        small = [b for b in args.batches if b <= FUSED_MAX_ROWS] or args.batches
+                        errors[name] = max(step_error(world, starts, step, b) for b in (max(small), max(args.batches)))
             return rates
 
         real, before, after, rates = around_real_env(env_id, time_models)

@@ -177,6 +177,8 @@ def test_every_algorithm_hyper_parameter_is_an_option_of_train_policy():
      ["--max-steps and --compile apply to training in a --world"]),
     (["train-policy", "--env", "InvertedPendulum-v5", "--algo", "ppo", "--compile"],
      ["--compile apply to training in a --world"]),
+    (["train-policy", "--env", "InvertedPendulum-v5", "--algo", "ppo", "--fused"],
+     ["--fused runs the step of a --world model"]),
     (["train-policy", "--env", "InvertedPendulum-v5", "--hidden", "64,x"], ["comma-separated integers"]),
 ])
 def test_an_option_that_does_not_apply_is_one_error_line(args, needles, tmp_path):

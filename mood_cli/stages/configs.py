@@ -239,6 +239,11 @@ class TrainPolicyConfig:
         "help": "Run the world's step through torch.compile (inductor, needs a C++ compiler; falls back to eager "
                 "with a warning): 1.5-3x faster at batches of 1-64 episodes, about 10 s of compiling per batch "
                 "size, results equal to eager within ~1e-6, not bit for bit.", "flags": ("--compile",)})
+    fused: bool = field(default=False, metadata={
+        "help": "Run a flow world's step (MOOD-CRL, MOOD-RL) for batches of up to 32 episodes in numba kernels "
+                "on the CPU (needs numba: pip install numba): 3-6x faster than eager torch at 1-10 episodes, a "
+                "few seconds of compiling on first use, results equal to torch's within ~1e-6 relative, not bit "
+                "for bit.", "flags": ("--fused",)})
 
 
 @dataclass

@@ -39,6 +39,7 @@ from mood_cli.core.stats import WindowMeans, final_score
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch
+from mood_cli.models.fused import fused_available
 from mood_cli.models.worlds import WorldModel, world_from_checkpoint
 from mood_cli.models.worlds.flow import FACTORS
 from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
@@ -92,6 +93,11 @@ def check_train_policy(cfg: TrainPolicyConfig) -> None:
     if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None or cfg.compile):
         raise MoodError("--logp-threshold, --max-steps and --compile apply to training in a --world model: "
                         "drop them")
+    if cfg.world is None and cfg.fused:
+        raise MoodError("--fused runs the step of a --world model: drop it for Online and OptiDICE")
+    if cfg.fused and not fused_available():
+        raise MoodError("--fused needs numba, which is not installed: pip install numba (or the project's [fast] "
+                        "extra), or drop --fused")
     if cfg.world is None and (alias is not None or cfg.ood_score is not None):
         raise MoodError("--ood-cut, --ood-score and --ood-bootstrap/--ood-terminal apply to training in a world "
                         "model (--world): drop them for Online and OptiDICE")
@@ -184,7 +190,8 @@ def _train_env(cfg: TrainPolicyConfig, blob: dict | None, device: torch.device,
     cut = cfg.ood_cut or ("bootstrap" if cfg.ood_bootstrap else "terminal")  # --ood-bootstrap: deprecated alias
     built = world_from_checkpoint(blob)
     env = ModelEnv(built if world is None else world, blob["start_states"], c, cfg.max_steps, device, cut=cut,
-                   score=score, factor_thresholds=blob.get("factor_thresholds"), compile=cfg.compile)
+                   score=score, factor_thresholds=blob.get("factor_thresholds"), compile=cfg.compile,
+                   fused=cfg.fused)
     return env, blob["facts"]["env_id"], threshold
 
 

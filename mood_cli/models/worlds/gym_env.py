@@ -12,7 +12,8 @@ model returned a non-finite value; ``ModelEnv``'s ``cut="bootstrap"``, so the le
 cut means), or at the time limit. ``info["log_p"]`` holds the
 log-likelihood (``inf`` for models without a density). It vectorises with
 ``gymnasium.make_vec("mood/World-v0", num_envs=8, world=...)``; ``compile=True`` runs the world's
-step through ``torch.compile`` (:mod:`mood_cli.models.compiled`), which matters most here, one row a step.
+step through ``torch.compile`` (:mod:`mood_cli.models.compiled`) and ``fused=True`` a flow world's step through
+numba kernels (:mod:`mood_cli.models.fused`), which matters most here, one row a step.
 """
 
 from __future__ import annotations
@@ -38,11 +39,13 @@ class WorldEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, world: str | Path, logp_threshold: float | None = None,
-                 max_episode_steps: int | None = None, device: str = "cpu", compile: bool = False) -> None:
+                 max_episode_steps: int | None = None, device: str = "cpu", compile: bool = False,
+                 fused: bool = False) -> None:
         model, blob = load_world(world)
         c = logp_threshold if logp_threshold is not None else blob.get("logp_threshold")
         self.model_env = ModelEnv(model, blob["start_states"], float("-inf") if c is None else c,
-                                  max_episode_steps, device, cut="bootstrap", compile=compile)
+                                  max_episode_steps, device, cut="bootstrap", compile=compile,
+                                  fused=fused)
         facts = blob["facts"]
         n = int(facts["obs_dim"])
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)

@@ -1,0 +1,107 @@
+"""The numba step of flow worlds (``--fused``) against the torch step it replaces at small batches."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from mood_cli.core.artifacts import load_checkpoint
+from mood_cli.core.errors import MoodError
+from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep, fused_available
+from mood_cli.models.worlds import world_from_checkpoint
+from mood_cli.models.worlds.model_env import ModelEnv
+
+pytestmark = pytest.mark.skipif(not fused_available(), reason="--fused needs numba")
+
+
+@pytest.fixture(scope="module")
+def rl_next_world(tmp_path_factory, ip_data) -> Path:
+    """A MOOD-RL world (the complete DAG: one inverse pass per (s', r) variable) whose flow models s' itself,
+    with SiLU layers: every branch of the kernels the causal default does not take."""
+    from mood_cli.stages.fit_flow import FitFlowConfig, run_fit_flow
+    from mood_cli.stages.fit_mapper import FitMapperConfig, run_fit_mapper
+
+    d = tmp_path_factory.mktemp("rl-next")
+    run_fit_flow(FitFlowConfig(str(ip_data), str(d / "flow.pt"), None, no_graph=True, target="next", epochs=1,
+                               hidden=(16, 16), activation="silu", quiet=True))
+    run_fit_mapper(FitMapperConfig(str(ip_data), output=str(d / "world.pt"), flow=str(d / "flow.pt"), epochs=1,
+                                   hidden=(32, 32), quiet=True))
+    return d / "world.pt"
+
+
+@pytest.mark.parametrize("which", ["ip_world", "rl_next_world"])
+def test_fused_prediction_agrees_with_the_torch_prediction(which, request):
+    """s', r, log p and its three factors within float32 rounding of the torch path, at every small batch."""
+    blob = load_checkpoint(request.getfixturevalue(which), "world")
+    world = world_from_checkpoint(blob).eval()
+    fused = FusedFlowStep(world)
+    starts = blob["start_states"]
+    gen = torch.Generator().manual_seed(0)
+    for rows in (1, 7, FUSED_MAX_ROWS):
+        s = starts[torch.randint(len(starts), (rows,), generator=gen)]
+        a = torch.rand(rows, world.act_dim, generator=gen) * 6 - 3
+        with torch.no_grad():
+            want = world.predict_factors(s, a)
+        got = fused(s, a)
+        for w, g in zip(want, got, strict=True):
+            assert g.dtype == torch.float32 and g.shape == w.shape
+            assert torch.allclose(g, w, atol=1e-5, rtol=1e-5), (rows, float((g - w).abs().max()))
+        again = fused(s, a)
+        assert all(torch.equal(x, y) for x, y in zip(got, again, strict=True))
+
+
+def test_fused_rollout_cuts_and_terminates_like_the_torch_rollout(ip_world):
+    """A ModelEnv with ``fused=True`` steps the same episodes: equal flags and cut counts, states within 1e-5;
+    above FUSED_MAX_ROWS it steps through torch, bit for bit."""
+    blob = load_checkpoint(ip_world, "world")
+    world = world_from_checkpoint(blob)
+    starts = blob["start_states"]
+    probe = ModelEnv(world, starts)
+    probe.reset(FUSED_MAX_ROWS, 3)
+    first = probe.step(torch.arange(FUSED_MAX_ROWS), torch.linspace(-3, 3, FUSED_MAX_ROWS)[:, None])
+    c = float(first.log_p.median())  # a threshold that cuts some episodes early
+    kw = {"threshold": c, "max_steps": 30, "factor_thresholds": blob["factor_thresholds"]}
+    plain, fast = ModelEnv(world, starts, **kw), ModelEnv(world, starts, fused=True, **kw)
+    with torch.no_grad():
+        for rows in (5, FUSED_MAX_ROWS + 8):
+            plain.reset(rows, 3), fast.reset(rows, 3)
+            a = torch.linspace(-3, 3, rows)[:, None]
+            idx = torch.arange(rows)
+            exact = True  # every step so far through torch
+            for _ in range(5):
+                exact = exact and len(idx) > FUSED_MAX_ROWS
+                p, f = plain.step(idx, a), fast.step(idx, a)
+                assert torch.equal(p.terminated, f.terminated) and torch.equal(p.ood, f.ood)
+                if exact:
+                    assert torch.equal(p.obs, f.obs) and torch.equal(p.log_p, f.log_p)
+                assert torch.allclose(p.obs, f.obs, atol=1e-5) and torch.allclose(p.reward, f.reward, atol=1e-5)
+                assert torch.allclose(p.log_p, f.log_p, atol=1e-4, rtol=1e-5)
+                alive = ~(p.terminated | p.truncated)
+                idx, a = idx[alive], a[alive]
+                if not len(idx):
+                    break
+    assert plain.cut_counts == fast.cut_counts and plain.cut_counts["cuts"] > 0
+
+
+def test_fused_refuses_worlds_it_has_no_kernel_for(ip_data, tmp_path):
+    from mood_cli.stages.fit_mapper import FitMapperConfig, run_fit_mapper
+
+    run_fit_mapper(FitMapperConfig(str(ip_data), output=str(tmp_path / "mlp.pt"), kind="mlp", epochs=1,
+                                   hidden=(16,), quiet=True))
+    blob = load_checkpoint(tmp_path / "mlp.pt", "world")
+    with pytest.raises(MoodError, match="flow world"):
+        ModelEnv(world_from_checkpoint(blob), blob["start_states"], fused=True)
+
+
+def test_train_policy_fused_trains_in_the_causal_world(ip_world, tmp_path):
+    """`train-policy --fused` runs end to end and records the option in the checkpoint's config."""
+    from mood_cli.stages.configs import TrainPolicyConfig
+    from mood_cli.stages.train_policy import run_train_policy
+
+    out = tmp_path / "pi.pt"
+    res = run_train_policy(TrainPolicyConfig(world=str(ip_world), algo="ppo", episodes=20, eval_every=10,
+                                             eval_episodes=2, fused=True, output=str(out), quiet=True))
+    assert out.exists() and res.final_real_return > 0
+    assert load_checkpoint(out, "policy")["provenance"]["config"]["fused"] is True
