@@ -105,3 +105,22 @@ def test_train_policy_fused_trains_in_the_causal_world(ip_world, tmp_path):
                                              eval_episodes=2, fused=True, output=str(out), quiet=True))
     assert out.exists() and res.final_real_return > 0
     assert load_checkpoint(out, "policy")["provenance"]["config"]["fused"] is True
+
+
+def test_a_rows_kernel_result_does_not_depend_on_its_batch(ip_world):
+    """The kernels' encode and inverse of a row alone are, bit for bit, that row's inside a batch of 9."""
+    blob = load_checkpoint(ip_world, "world")
+    fused = FusedFlowStep(world_from_checkpoint(blob))
+    k, p, lay = fused.kernels, fused.params, fused.layout
+    s = blob["start_states"][:9].numpy().copy()
+    a = (torch.linspace(-3, 3, 9)[:, None]).numpy().copy()
+    args = (p, lay, fused.code, fused.mean, fused.std)
+    batch = k.encode(s, a, *args, fused.delta)
+    for r in (0, 4, 8):
+        alone = k.encode(s[r:r + 1], a[r:r + 1], *args, fused.delta)
+        assert (alone[0][0] == batch[0][r]).all() and (alone[1][:, 0] == batch[1][:, r]).all()
+    u, shifts, log_scales = batch
+    dec = k.decode(u, shifts, log_scales, *args, fused.obs_dim, fused.act_dim, fused.passes, fused.delta)
+    one = k.decode(u[4:5].copy(), shifts[:, 4:5].copy(), log_scales[:, 4:5].copy(), *args, fused.obs_dim,
+                   fused.act_dim, fused.passes, fused.delta)
+    assert all((x[0] == y[4]).all() for x, y in zip(one, dec, strict=True))

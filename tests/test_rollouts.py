@@ -106,3 +106,20 @@ def test_collect_writes_what_the_generic_train_loop_plays(tmp_path):
         ref = torch.cat([r[i] for r in rows]).numpy()
         got = getattr(data, key)
         assert got.dtype == ref.dtype and np.array_equal(got.view(np.uint8), ref.view(np.uint8)), key
+
+
+def test_evaluation_through_the_numpy_loop_plays_the_torch_rollout():
+    """evaluate_policy's PolicyActor path gives rollout's episodes, deterministic and sampled, bit for bit."""
+    from mood_cli.agents.evaluation import EVAL_SEED, evaluate_policy
+
+    env, other = RealEnv("Walker2d-v5", 6), RealEnv("Walker2d-v5", 6)
+    policy = _policy(env, seed=3)
+    for deterministic in (True, False):
+        torch.manual_seed(11)
+        ref = rollout(env, policy, 6, EVAL_SEED + 2 * 1000, deterministic=deterministic)
+        torch.manual_seed(11)
+        got = evaluate_policy(other, policy, 6, seed=2, deterministic=deterministic)
+        assert got.returns == ref.returns.tolist() and got.lengths == ref.lengths.tolist()
+        assert len(set(got.lengths)) > 1
+    env.close()
+    other.close()

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mood_cli.agents.policy import GaussianPolicy, PolicyActor
 from mood_cli.core.stats import mean_se
 from mood_cli.envs.real import RealEnv
-from mood_cli.envs.rollouts import Policy, rollout
+from mood_cli.envs.rollouts import Policy, rollout, rollout_arrays
 from mood_cli.envs.specs import builtin_spec
 
 __all__ = ["EvalResult", "evaluate_policy", "d4rl_score", "EVAL_SEED"]
@@ -47,11 +48,19 @@ def d4rl_score(env_id: str, mean: float, se: float = 0.0) -> tuple[float, float]
 
 def evaluate_policy(env: RealEnv, policy: Policy, episodes: int, seed: int = 0,
                     deterministic: bool = True) -> EvalResult:
-    """Run ``episodes`` seeded episodes in the real env (seeds ``EVAL_SEED + seed*1000 + i``)."""
+    """Run ``episodes`` seeded episodes in the real env (seeds ``EVAL_SEED + seed*1000 + i``).
+
+    A Gaussian policy on the CPU acts through :class:`PolicyActor` in the numpy loop of
+    :func:`~mood_cli.envs.rollouts.rollout_arrays`: the episodes :func:`rollout` plays, bit for bit, at a
+    fraction of the per-step torch overhead."""
     was_training = getattr(policy, "training", False)
     if hasattr(policy, "eval"):
         policy.eval()
-    batch = rollout(env, policy, episodes, EVAL_SEED + seed * 1000, deterministic=deterministic)
+    first = EVAL_SEED + seed * 1000
+    if isinstance(policy, GaussianPolicy) and policy.low.device.type == "cpu":
+        batch = rollout_arrays(env, PolicyActor(policy, deterministic=deterministic), episodes, first)
+    else:
+        batch = rollout(env, policy, episodes, first, deterministic=deterministic)
     if was_training:
         policy.train()
     rets = batch.returns.tolist()

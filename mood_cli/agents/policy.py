@@ -130,9 +130,11 @@ class PolicyActor:
     max round as torch's do: the normaliser, ``torch.normal``'s own ``eps * std + mu`` on a
     ``torch.randn`` draw of the global generator (the draw ``torch.normal`` makes, without its
     ``std >= 0`` check), and the squash to the bounds. The layers (matmuls, ``tanh``) stay in torch.
+    ``deterministic=True`` acts with the mean, ``policy.to_env(policy.sample(obs, deterministic=True))``.
     """
 
-    def __init__(self, policy: GaussianPolicy) -> None:
+    def __init__(self, policy: GaussianPolicy, deterministic: bool = False) -> None:
+        self.deterministic = deterministic
         with torch.no_grad():
             norm = policy.norm
             self.mean = norm.mean.numpy().copy()
@@ -154,9 +156,12 @@ class PolicyActor:
         with torch.no_grad() if self.generic else contextlib.nullcontext():
             for fn, args in self.layers:
                 x = fn(x, *args)
-        raw = torch.randn(x.shape, dtype=x.dtype).numpy()
-        raw *= self.std
-        raw += x.numpy()
+        if self.deterministic:
+            raw = x.numpy()
+        else:
+            raw = torch.randn(x.shape, dtype=x.dtype).numpy()
+            raw *= self.std
+            raw += x.numpy()
         act = np.minimum(np.maximum(raw, -1.0), 1.0)
         act += 1.0
         act *= 0.5

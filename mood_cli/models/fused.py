@@ -12,7 +12,8 @@ and the mapper ``G`` (a few 512-wide matrix products, where torch's BLAS is fast
 The arithmetic is the torch path's, formula by formula, but the kernels' matrix products sum in their
 inputs' order where BLAS blocks them, and ``exp``/``expm1`` come from libm, not torch's vectorised
 ones: predictions agree with the torch step to about 1e-6 relative (tested), not bit for bit. The
-kernels are deterministic: the same rows give the same bits on any CPU and at any thread count.
+kernels are single-threaded and compiled without fastmath: a row's result does not depend on the thread
+count, the CPU's vector width or the batch's other rows.
 numba compiles them on first use (a few seconds, cached on disk after).
 """
 

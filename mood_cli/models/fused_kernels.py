@@ -5,7 +5,7 @@ Two kernels run the flow's arithmetic of one world step, row by row, in single-t
 trace), :func:`decode` solves :math:`\hat x = F^{-1}(u)` from that trace and sums the per-coordinate
 log density into the three factors. The formulas are those of
 :class:`~mood_cli.models.flows.TupleFlow` (``affine``, ``encode_trace``, ``decode_near_parts``); each
-matrix product accumulates in the order of its inputs (no reassociation, no fused multiply-add), so a
+matrix product accumulates in the order of its inputs (compiled without fastmath: no reassociation), so a
 row's result does not depend on the CPU's vector width or on the other rows of the batch.
 
 The weights of every layer's MADE come in one flat float32 array, each matrix transposed, ``(in, out)``,
