@@ -72,6 +72,18 @@ def time_step(world, starts: torch.Tensor, step: Callable, b: int) -> float:
         return best_of(lambda: step(s, a), repeat=5, number=3)
 
 
+def compiled_step(world) -> Callable:
+    """What ``train-policy --compile`` compiles (``ModelEnv``): the prediction from the step's random numbers,
+    drawn outside the graph (MOPO's generator cannot be traced), and the termination rule."""
+
+    def predict(s: torch.Tensor, a: torch.Tensor, *drawn: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        nxt, r, logp, _ = world.predict_drawn(s, a, drawn)
+        return nxt, r, world.terminated(nxt), logp
+
+    compiled = RowCompiled(predict)
+    return lambda s, a: compiled(s, a, *world.draw(len(s), world.generator))
+
+
 def fused_step(world) -> Callable:
     """``world.step`` with the prediction of :class:`FusedFlowStep` up to ``FUSED_MAX_ROWS`` rows."""
     fused = FusedFlowStep(world)
@@ -117,7 +129,7 @@ def main() -> None:
             for kind, (world, starts) in worlds.items():
                 steps = {kind: world.step}
                 if args.compile:
-                    steps[f"{kind} compiled"] = RowCompiled(world.step)
+                    steps[f"{kind} compiled"] = compiled_step(world)
                 if args.fused and kind.startswith("MOOD"):
                     steps[f"{kind} fused"] = fused_step(world)
                 for name, step in steps.items():
