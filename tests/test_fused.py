@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -124,3 +125,24 @@ def test_a_rows_kernel_result_does_not_depend_on_its_batch(ip_world):
     one = k.decode(u[4:5].copy(), shifts[:, 4:5].copy(), log_scales[:, 4:5].copy(), *args, fused.obs_dim,
                    fused.act_dim, fused.passes, fused.delta)
     assert all((x[0] == y[4]).all() for x, y in zip(one, dec, strict=True))
+
+
+def test_the_gymnasium_world_env_steps_fused(ip_world):
+    """``mood/World-v0`` with ``fused=True``: a standard env, the torch env's episode within float rounding."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import mood_cli  # noqa: F401  (registers mood/World-v0)
+
+    plain = gym.make("mood/World-v0", world=str(ip_world))
+    fast = gym.make("mood/World-v0", world=str(ip_world), fused=True)
+    check_env(fast.unwrapped, skip_render_check=True)
+    (o1, _), (o2, _) = plain.reset(seed=4), fast.reset(seed=4)
+    assert (o1 == o2).all()
+    for t in range(5):
+        a = np.array([0.3 * (-1) ** t], dtype=np.float32)
+        s1, r1, te1, tr1, _ = plain.step(a)
+        s2, r2, te2, tr2, _ = fast.step(a)
+        assert np.allclose(s1, s2, atol=1e-5) and abs(r1 - r2) < 1e-5 and (te1, tr1) == (te2, tr2)
+        if te1 or tr1:
+            break
