@@ -14,7 +14,7 @@ from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep, fused_available
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.model_env import ModelEnv
 
-pytestmark = pytest.mark.skipif(not fused_available(), reason="--fused needs numba")
+needs_numba = pytest.mark.skipif(not fused_available(), reason="--fused needs numba")
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +32,7 @@ def rl_next_world(tmp_path_factory, ip_data) -> Path:
     return d / "world.pt"
 
 
+@needs_numba
 @pytest.mark.parametrize("which", ["ip_world", "rl_next_world"])
 def test_fused_prediction_agrees_with_the_torch_prediction(which, request):
     """s', r, log p and its three factors within float32 rounding of the torch path, at every small batch."""
@@ -53,6 +54,7 @@ def test_fused_prediction_agrees_with_the_torch_prediction(which, request):
         assert all(torch.equal(x, y) for x, y in zip(got, again, strict=True))
 
 
+@needs_numba
 def test_fused_rollout_cuts_and_terminates_like_the_torch_rollout(ip_world):
     """A ModelEnv with ``fused=True`` steps the same episodes: equal flags and cut counts, states within 1e-5;
     above FUSED_MAX_ROWS it steps through torch, bit for bit."""
@@ -86,6 +88,7 @@ def test_fused_rollout_cuts_and_terminates_like_the_torch_rollout(ip_world):
     assert plain.cut_counts == fast.cut_counts and plain.cut_counts["cuts"] > 0
 
 
+@needs_numba
 def test_fused_refuses_worlds_it_has_no_kernel_for(ip_data, tmp_path):
     from mood_cli.stages.fit_mapper import FitMapperConfig, run_fit_mapper
 
@@ -96,6 +99,7 @@ def test_fused_refuses_worlds_it_has_no_kernel_for(ip_data, tmp_path):
         ModelEnv(world_from_checkpoint(blob), blob["start_states"], fused=True)
 
 
+@needs_numba
 def test_train_policy_fused_trains_in_the_causal_world(ip_world, tmp_path):
     """`train-policy --fused` runs end to end and records the option in the checkpoint's config."""
     from mood_cli.stages.configs import TrainPolicyConfig
@@ -108,6 +112,7 @@ def test_train_policy_fused_trains_in_the_causal_world(ip_world, tmp_path):
     assert load_checkpoint(out, "policy")["provenance"]["config"]["fused"] is True
 
 
+@needs_numba
 def test_a_rows_kernel_result_does_not_depend_on_its_batch(ip_world):
     """The kernels' encode and inverse of a row alone are, bit for bit, that row's inside a batch of 9."""
     blob = load_checkpoint(ip_world, "world")
@@ -127,6 +132,7 @@ def test_a_rows_kernel_result_does_not_depend_on_its_batch(ip_world):
     assert all((x[0] == y[4]).all() for x, y in zip(one, dec, strict=True))
 
 
+@needs_numba
 def test_the_gymnasium_world_env_steps_fused(ip_world):
     """``mood/World-v0`` with ``fused=True``: a standard env, the torch env's episode within float rounding."""
     import gymnasium as gym
@@ -146,3 +152,12 @@ def test_the_gymnasium_world_env_steps_fused(ip_world):
         assert np.allclose(s1, s2, atol=1e-5) and abs(r1 - r2) < 1e-5 and (te1, tr1) == (te2, tr2)
         if te1 or tr1:
             break
+
+
+def test_fused_without_numba_is_one_clear_error(ip_world, monkeypatch):
+    from mood_cli.stages import train_policy
+    from mood_cli.stages.configs import TrainPolicyConfig
+
+    monkeypatch.setattr(train_policy, "fused_available", lambda: False)
+    with pytest.raises(MoodError, match=r"--fused needs numba.*pip install numba"):
+        train_policy.check_train_policy(TrainPolicyConfig(world=str(ip_world), fused=True, output="x.pt"))
