@@ -28,9 +28,11 @@ from torch import Tensor, nn
 
 from mood_cli.core.errors import MoodError
 
-__all__ = ["FusedFlowStep", "FUSED_MAX_ROWS", "fused_available"]
+__all__ = ["FusedFlowStep", "FUSED_MAX_ROWS", "NO_NUMBA", "fused_available"]
 
 FUSED_MAX_ROWS = 32  # above this the torch step is as fast (bench/world_step.py --fused)
+NO_NUMBA = ("--fused needs numba, which is not installed: pip install numba (or the project's [fast] extra), "
+            "or drop --fused")
 
 
 def fused_available() -> bool:
@@ -55,8 +57,7 @@ class FusedFlowStep:
 
     def __init__(self, world: Any) -> None:
         if not fused_available():
-            raise MoodError("--fused needs numba, which is not installed: pip install numba "
-                            "(or the project's [fast] extra), or drop --fused")
+            raise MoodError(NO_NUMBA)
         from mood_cli.models import fused_kernels as k
 
         flow, mapper = getattr(world, "flow", None), getattr(world, "mapper", None)
@@ -94,9 +95,8 @@ class FusedFlowStep:
         h = torch.from_numpy(u)
         for fn, args in self.mapper:
             h = fn(h, *args)
-        u_hat = u.copy()
-        u_hat[:, self.tail:] = h.numpy()
-        out = k.decode(u_hat, shifts, log_scales, p, lay, code, mean, std, self.obs_dim, self.act_dim, self.passes,
+        u[:, self.tail:] = h.numpy()  # G's answer in place: u_s, u_a pass through (h no longer reads u)
+        out = k.decode(u, shifts, log_scales, p, lay, code, mean, std, self.obs_dim, self.act_dim, self.passes,
                        self.delta)
         return tuple(torch.from_numpy(x) for x in out)
 

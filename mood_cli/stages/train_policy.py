@@ -39,7 +39,7 @@ from mood_cli.core.stats import WindowMeans, final_score
 from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch
-from mood_cli.models.fused import fused_available
+from mood_cli.models.fused import NO_NUMBA, fused_available
 from mood_cli.models.worlds import WorldModel, world_from_checkpoint
 from mood_cli.models.worlds.flow import FACTORS
 from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
@@ -96,8 +96,7 @@ def check_train_policy(cfg: TrainPolicyConfig) -> None:
     if cfg.world is None and cfg.fused:
         raise MoodError("--fused runs the step of a --world model: drop it for Online and OptiDICE")
     if cfg.fused and not fused_available():
-        raise MoodError("--fused needs numba, which is not installed: pip install numba (or the project's [fast] "
-                        "extra), or drop --fused")
+        raise MoodError(NO_NUMBA)
     if cfg.world is None and (alias is not None or cfg.ood_score is not None):
         raise MoodError("--ood-cut, --ood-score and --ood-bootstrap/--ood-terminal apply to training in a world "
                         "model (--world): drop them for Online and OptiDICE")
