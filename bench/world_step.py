@@ -92,8 +92,8 @@ def fused_step(world) -> Callable:
     def step(s: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, ...]:
         if len(s) > FUSED_MAX_ROWS:
             return world.step(s, a)
-        nxt, r, logp, _ = fused(s, a)
-        return nxt, r, world.terminated(nxt), logp
+        nxt, r, logp, _, _, done = fused.step(s, a)
+        return nxt, r, done, logp
 
     return step
 

@@ -17,7 +17,7 @@ from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import TransitionData, load_dataset, save_dataset
 from mood_cli.envs import grid, real
 from mood_cli.envs.real import RealEnv, env_facts, make_env
-from mood_cli.envs.specs import env_spec, terminated_by
+from mood_cli.envs.specs import TerminationRule, env_spec
 from mood_cli.stages.collect import CollectConfig, run_collect
 from mood_cli.stages.split import SplitConfig, run_split
 
@@ -43,7 +43,7 @@ def test_termination_rule_agrees_with_the_env_on_real_transitions(env_id, steps)
         if terminated or truncated:
             obs, _ = env.reset(seed=t + 1)
     env.close()
-    ours = terminated_by(rule, torch.as_tensor(np.stack(nexts), dtype=torch.float64)).numpy()
+    ours = TerminationRule(rule)(torch.as_tensor(np.stack(nexts), dtype=torch.float64)).numpy()
     assert (ours == np.array(flags)).all()
     if env_id == "HalfCheetah-v5":
         assert not ours.any()
@@ -102,7 +102,7 @@ def test_grid_termination_rule_is_at_the_goal():
     rule = env_spec(GRID).termination
     cells = torch.tensor(grid.free_cells())
     obs = torch.stack([cells // 15, cells % 15, cells], 1).float()
-    assert terminated_by(rule, obs).nonzero().flatten().tolist() == [len(cells) - 1]
+    assert TerminationRule(rule)(obs).nonzero().flatten().tolist() == [len(cells) - 1]
 
 
 def test_grid_layout_is_drawn_in_the_docs():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,24 @@ def test_fused_prediction_agrees_with_the_torch_prediction(which, request):
             assert torch.allclose(g, w, atol=1e-5, rtol=1e-5), (rows, float((g - w).abs().max()))
         again = fused(s, a)
         assert all(torch.equal(x, y) for x, y in zip(got, again, strict=True))
+
+
+@needs_numba
+def test_the_check_kernel_flags_what_usable_and_the_termination_rule_flag():
+    """ok and done from the kernel equal usable() and TerminationRule on finite, bounded, exploded, NaN and
+    infinite predictions, at and beside each bound."""
+    from mood_cli.envs.specs import TerminationRule
+    from mood_cli.models import fused_kernels
+    from mood_cli.models.worlds.base import EXPLODED, usable
+
+    rule = TerminationRule([{"dims": [0], "low": 0.8, "high": 2.0}, {"dims": [1, 2], "low": -1.0, "high": 1.0}])
+    nxt = torch.tensor([[1.0, 0.0, 0.0], [0.8, -1.0, 1.0], [0.79, 0.0, 0.0], [1.0, 0.0, 1.01], [2.0, 2e6, 0.0],
+                        [1.0, math.nan, 0.0], [1.0, 0.0, -math.inf], [1.5, 0.5, 0.5], [1.0, 0.0, 0.0]])
+    r = torch.tensor([0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, 3e6])
+    ok, done = fused_kernels.check(nxt.numpy(), r.numpy(), rule.dims.numpy(), rule.low.numpy(),
+                                   rule.high.numpy(), np.float32(EXPLODED))
+    assert ok.tolist() == usable(nxt, r).tolist() == [True, True, True, True, False, False, False, False, False]
+    assert done.tolist() == rule(nxt).tolist() == [False, False, True, True, True, True, True, False, False]
 
 
 @needs_numba

@@ -4,7 +4,7 @@ import torch
 
 from mood_cli.core.artifacts import load_checkpoint
 from mood_cli.envs.rollouts import rollout
-from mood_cli.envs.specs import terminated_by
+from mood_cli.envs.specs import TerminationRule
 from mood_cli.models.termination import TerminationClassifier
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.flow import FlowWorld, perturbed
@@ -36,7 +36,7 @@ def test_world_rebuilds_from_checkpoint_and_conditions_on_true_state(ip_world):
 def test_termination_rule_of_inverted_pendulum():
     rule = [{"dims": [1], "low": -0.2, "high": 0.2}]
     s = torch.tensor([[0.0, 0.1, 0, 0], [0.0, 0.25, 0, 0], [0.0, -0.3, 0, 0], [math.nan, 0, 0, 0]])
-    assert terminated_by(rule, s).tolist() == [False, True, True, True]
+    assert TerminationRule(rule)(s).tolist() == [False, True, True, True]
 
 
 class Wild(FlowWorld):

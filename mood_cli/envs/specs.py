@@ -26,14 +26,14 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from mood_cli.core.errors import MoodError
 from mood_cli.core.yaml_files import read_yaml
 from mood_cli.envs import grid
 
 __all__ = ["INF", "EnvSpec", "ENV_SPECS", "env_spec", "builtin_spec", "UserEnvSpec", "load_env_spec",
-           "identifiers", "terminated_by"]
+           "identifiers", "TerminationRule"]
 
 
 INF = math.inf
@@ -209,10 +209,28 @@ def identifiers(names: list[str], prefix: str) -> list[str]:
     return out
 
 
-def terminated_by(rule: list[dict[str, Any]] | tuple[dict[str, Any], ...], next_obs: Tensor) -> Tensor:
-    """Apply a termination rule to a batch of next states (B, |s|) -> (B,) bool."""
-    done = ~torch.isfinite(next_obs).all(dim=-1)
-    for cond in rule:
-        x = next_obs[..., list(cond["dims"])]
-        done |= ((x < cond["low"]) | (x > cond["high"])).any(dim=-1)
-    return done
+class TerminationRule(nn.Module):
+    r"""A termination rule as one gather and two comparisons per batch of next states (B, |s|) -> (B,) bool.
+
+    .. math:: \text{done} = \neg \textstyle\bigwedge_j \text{isfinite}(s'_j) \;\vee\;
+              \bigvee_k \big(s'_{d_k} < \text{low}_k \vee s'_{d_k} > \text{high}_k\big)
+
+    over every (dimension, range) pair ``k`` of the rule's conditions. The bounds are float32 numbers
+    (non-persistent buffers: they move with the world, not into its state dict).
+    """
+
+    def __init__(self, rule: list[dict[str, Any]] | tuple[dict[str, Any], ...]) -> None:
+        super().__init__()
+        pairs = [(int(d), float(c["low"]), float(c["high"])) for c in rule for d in c["dims"]]
+        dims, low, high = zip(*pairs, strict=True) if pairs else ((), (), ())
+        self.register_buffer("dims", torch.tensor(dims, dtype=torch.long), persistent=False)
+        self.register_buffer("low", torch.tensor(low, dtype=torch.float32), persistent=False)
+        self.register_buffer("high", torch.tensor(high, dtype=torch.float32), persistent=False)
+
+    def forward(self, next_obs: Tensor) -> Tensor:
+        done = ~torch.isfinite(next_obs).all(dim=-1)
+        if self.dims.numel():
+            x = next_obs.index_select(-1, self.dims)
+            low, high = self.low.to(next_obs.dtype), self.high.to(next_obs.dtype)
+            done |= ((x < low) | (x > high)).any(dim=-1)
+        return done

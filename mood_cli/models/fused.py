@@ -27,6 +27,7 @@ import torch
 from torch import Tensor, nn
 
 from mood_cli.core.errors import MoodError
+from mood_cli.models.worlds.base import EXPLODED
 
 __all__ = ["FusedFlowStep", "FUSED_MAX_ROWS", "NO_NUMBA", "fused_available"]
 
@@ -82,6 +83,9 @@ class FusedFlowStep:
                 layout.append(rows)
             self.params = torch.cat(chunks).float().contiguous().cpu().numpy()
             self.layout = np.asarray(layout, dtype=np.int64)
+            rule = world.rule
+            self.rule = (rule.dims.cpu().numpy(), rule.low.cpu().numpy(), rule.high.cpu().numpy())
+            self.termination_model = world.termination_model  # a learned rule runs in torch after the kernels
             self.mean = flow.mean.detach().float().cpu().numpy().copy()
             self.std = flow.std.detach().float().cpu().numpy().copy()
             # G as in Mapper.forward, each layer's own op on detached weights (no module call): the torch path's values
@@ -100,7 +104,17 @@ class FusedFlowStep:
                        self.delta)
         return tuple(torch.from_numpy(x) for x in out)
 
+    def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, ...]:
+        """:meth:`__call__` with the checks a world step makes of its prediction, from a third kernel:
+        ``(s', r, log p, factors, ok, done)`` as ``usable(s', r)`` and ``world.terminated(s')`` give them."""
+        nxt, r, logp, factors = self(s, a)
+        ok, done = self.kernels.check(nxt.numpy(), r.numpy(), *self.rule, np.float32(EXPLODED))
+        done = torch.from_numpy(done)
+        if self.termination_model is not None:
+            done |= self.termination_model.terminated(nxt)
+        return nxt, r, logp, factors, torch.from_numpy(ok), done
+
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the kernels on one row."""
-        self(torch.zeros(1, self.obs_dim), torch.zeros(1, self.act_dim))
+        self.step(torch.zeros(1, self.obs_dim), torch.zeros(1, self.act_dim))
 

@@ -20,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["ACTIVATION_CODES", "encode", "decode"]
+__all__ = ["ACTIVATION_CODES", "encode", "decode", "check"]
 
 #: an activation module's class name -> the kernels' code for it
 ACTIVATION_CODES = {"ELU": 1, "ReLU": 2, "Tanh": 3, "LeakyReLU": 4, "SiLU": 5}
@@ -153,3 +153,26 @@ def decode(u, shifts, log_scales, params, layout, code, mean, std, n, m, passes,
                 nxt[r, j] += y[r, j] * std[j] + mean[j]
         reward[r] = y[r, d - 1] * std[d - 1] + mean[d - 1]
     return nxt, reward, log_p, factors
+
+
+@numba.njit(cache=True)
+def check(nxt, reward, dims, low, high, exploded):  # pragma: no cover - compiled
+    """The step's safety net and the env's termination rule on its prediction: ``(ok, done)`` (rows,) bool.
+
+    ``ok``: every ``|s'_j|`` and ``|r|`` at most ``exploded`` (false for NaN); ``done``: a non-finite ``s'``
+    or a bounded dimension ``dims[k]`` outside ``[low[k], high[k]]``, as
+    :class:`~mood_cli.envs.specs.TerminationRule` and :func:`~mood_cli.models.worlds.base.usable` compute them."""
+    rows, n = nxt.shape
+    ok = np.empty(rows, np.bool_)
+    done = np.empty(rows, np.bool_)
+    for r in range(rows):
+        good, term = abs(reward[r]) <= exploded, False
+        for j in range(n):
+            v = nxt[r, j]
+            good = good and abs(v) <= exploded
+            term = term or not np.isfinite(v)
+        for k in range(dims.shape[0]):
+            v = nxt[r, dims[k]]
+            term = term or v < low[k] or v > high[k]
+        ok[r], done[r] = good, term
+    return ok, done

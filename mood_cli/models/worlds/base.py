@@ -14,7 +14,7 @@ import torch
 from torch import Tensor, nn
 
 from mood_cli.core.errors import MoodError
-from mood_cli.envs.specs import terminated_by
+from mood_cli.envs.specs import TerminationRule
 from mood_cli.models.layers import standardization
 from mood_cli.models.termination import TerminationClassifier
 
@@ -32,6 +32,7 @@ class WorldModel(nn.Module):
         self.facts = dict(facts)  # env_id, obs_dim, act_dim, action bounds, termination, max_steps
         self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
         self.termination_model: TerminationClassifier | None = None  # a learned rule (world_from_checkpoint)
+        self.rule = TerminationRule(self.facts.get("termination") or [])  # the known rule, as tensors
 
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
@@ -93,7 +94,7 @@ class WorldModel(nn.Module):
     @torch.no_grad()
     def terminated(self, nxt: Tensor) -> Tensor:
         """The env's termination rule on predicted next states, or the learned one where the world holds it."""
-        done = terminated_by(self.facts.get("termination") or [], nxt)
+        done = self.rule(nxt)
         if self.termination_model is not None:
             done |= self.termination_model.terminated(nxt)
         return done

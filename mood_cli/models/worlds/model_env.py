@@ -123,8 +123,7 @@ class ModelEnv:
         """:meth:`_predict` through the numba kernels for small batches, the torch step above."""
         if len(s) > FUSED_MAX_ROWS:
             return self._torch_predict(s, a, *drawn)
-        nxt, r, logp, factors = self._fused(s, a)
-        return nxt, r, logp, factors, usable(nxt, r), self.world.terminated(nxt)
+        return self._fused.step(s, a)
 
 
 @torch.no_grad()
