@@ -5,6 +5,7 @@
 #
 #   make -f examples/Makefile -j2            # MOOD-CRL on InvertedPendulum, reinforce-low, replicate 0, paper budgets
 #   make -f examples/Makefile ENV=Hopper SETTING=ppo-medium METHOD=MLP REPLICATE=1 PRESET=fast -j2
+#   make -f examples/Makefile POLICY_SEEDS=0,1,2 PRESET=fast   # three policies in replicate 0's world, one process
 #   make -f examples/Makefile grid-ood       # the grid OOD experiment (CNF against MLP and MLP-next)
 #
 # Replicate R (REPLICATE=R; SEED=R is the same) is the workflow's: its own data set (collect --seed R), splits,
@@ -13,6 +14,11 @@
 # method options are the preset's in workflow/config.yaml (its `preset` unless PRESET is given), and any of
 # them can be set here too: FLOW_EPOCHS=500. A rerun skips finished artifacts; the training stages continue an
 # interrupted run with --resume.
+#
+# POLICY_SEEDS (default: R) are the seeds of the policies trained in the replicate's world: with several
+# (POLICY_SEEDS=0,1,2), one `train-policy --seeds` process trains them all, their episodes sharing each world
+# step, and writes each seed's seedK.pt and run folder as a `--seed K` run would (docs/design.md, "Several seeds
+# in one process"). Their spread is the policy's variance in one world; the replicates' is data, models and policy.
 
 CONFIG ?= workflow/config.yaml
 PYTHON ?= .venv/bin/python
@@ -56,7 +62,16 @@ $(error REPLICATE must be a whole number >= 0, e.g. REPLICATE=1)
 endif
 R := $(REPLICATE)
 E := $(ROOT)/$(ENV)/r$(R)
-POLICY := $(E)/$(SETTING)/$(METHOD)/seed$(R).pt
+comma := ,
+POLICY_SEEDS ?= $(R)
+PSEEDS := $(subst $(comma), ,$(POLICY_SEEDS))
+ifneq ($(shell echo '$(PSEEDS)' | grep -xE '[0-9]+( [0-9]+)*'),$(strip $(PSEEDS)))
+$(error POLICY_SEEDS must be whole numbers >= 0 separated by commas, e.g. POLICY_SEEDS=0,1,2)
+endif
+POLICIES := $(foreach s,$(PSEEDS),$(E)/$(SETTING)/$(METHOD)/seed$(s).pt)
+POLICY := $(firstword $(POLICIES))
+# one seed: --seed K -o its file; several: --seeds K,L,... -o the folder's .pt, which writes each seedK.pt in it
+SEED_ARGS := $(if $(word 2,$(PSEEDS)),--seeds $(subst $(eval) ,$(comma),$(strip $(PSEEDS))) -o $(E)/$(SETTING)/$(METHOD).pt,--seed $(PSEEDS) -o $(POLICY))
 # the flow worlds' score compared with c (the other worlds have no density to score)
 OOD := --ood-cut $(OOD_CUT)$(if $(filter crl rl,$(WORLD)), --ood-score $(OOD_SCORE))
 # --quality low / medium, or the preset's episode range; at most MAX_ROWS transitions
@@ -67,7 +82,7 @@ split_args = $(if $($(1)_EPISODES),--episodes $($(1)_EPISODES),--quality $(2)) $
 .DELETE_ON_ERROR:
 .SECONDARY:
 
-all: $(POLICY:.pt=.eval.json)
+all: $(POLICIES:.pt=.eval.json)
 
 $(E)/data.h5:
 	$(MOOD) collect --env $(ENV_ID) --episodes $(COLLECT_EPISODES) --seed $(R) -q -o $@
@@ -92,8 +107,11 @@ $(E)/models/world-mlp-%.pt: $(E)/%.h5 $(E)/low.h5 $(E)/medium.h5
 $(E)/models/world-mopo-%.pt: $(E)/%.h5 $(E)/low.h5 $(E)/medium.h5
 	$(MOOD) fit-mapper $< --kind mopo --mopo-penalty $(MOPO_PENALTY) $(MAPPER_ARGS)
 $(POLICY): $(E)/models/world-$(WORLD)-$(QUALITY).pt
-	$(MOOD) train-policy --world $< --algo $(ALGO) --episodes $(EPISODES) --seed $(R) --setting $(SETTING) $(OOD) --eval-every $(EVAL_EVERY) --eval-episodes $(EVAL_EPISODES) --resume -q -o $@
-$(POLICY:.pt=.eval.json): $(POLICY)
+	$(MOOD) train-policy --world $< --algo $(ALGO) --episodes $(EPISODES) --setting $(SETTING) $(OOD) --eval-every $(EVAL_EVERY) --eval-episodes $(EVAL_EPISODES) --resume -q $(SEED_ARGS)
+# the other seeds' policies come from the same process as the first's
+$(filter-out $(POLICY),$(POLICIES)): $(POLICY)
+	@test -f $@ || { echo "$@ is missing: delete $(POLICY) and rerun make" >&2; exit 2; }
+$(POLICIES:.pt=.eval.json): %.eval.json: %.pt
 	$(MOOD) evaluate $< --episodes $(EVALUATE_EPISODES) --json $@
 
 # --- the grid OOD experiment (docs/grid_experiment.md) ------------------------------------------------------

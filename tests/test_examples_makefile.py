@@ -35,7 +35,7 @@ def test_one_chain_builds_data_splits_flow_world_policy_then_evaluates(tmp_path)
     assert cmds[-1] == (f"mood evaluate {tmp_path}/Hopper/r0/ppo-low/MOOD-CRL/seed0.pt --episodes 20 "
                         f"--json {tmp_path}/Hopper/r0/ppo-low/MOOD-CRL/seed0.eval.json")  # the workflow's path
     assert "--graph graphs/hopper.yaml --target delta --epochs 100 --seed 0" in cmds[2]
-    assert "--algo ppo --episodes 1500 --seed 0" in cmds[5]
+    assert "--algo ppo --episodes 1500 " in cmds[5] and cmds[5].endswith(" --seed 0 -o " + cmds[-1].split()[2])
     assert "--ood-cut terminal --ood-score tuple --eval-every 100 --eval-episodes 20" in cmds[5]
     assert all("--resume" in c for c in cmds if c.split()[1] in ("fit-flow", "fit-mapper", "train-policy"))
 
@@ -77,6 +77,33 @@ def test_an_unknown_preset_env_or_method_stops_with_one_message():
                          ("REPLICATE=one", "REPLICATE must be a whole number")]:
         out = make("-n", f"PYTHON={sys.executable}", arg)
         assert out.returncode != 0 and message in out.stderr, out.stderr
+
+
+def test_several_policy_seeds_train_in_one_process_with_the_workflow_paths(tmp_path):
+    one = commands("PRESET=tiny", f"ROOT={tmp_path}", "POLICY_SEEDS=3")
+    assert "--seed 3 -o " + f"{tmp_path}/InvertedPendulum/r0/reinforce-low/MOOD-CRL/seed3.pt" in one[5]
+    cmds = commands("PRESET=tiny", f"ROOT={tmp_path}", "REPLICATE=1", "POLICY_SEEDS=4,5,6")
+    train = [c for c in cmds if c.split()[1] == "train-policy"]
+    folder = f"{tmp_path}/InvertedPendulum/r1/reinforce-low/MOOD-CRL"
+    assert len(train) == 1 and train[0].endswith(f" --seeds 4,5,6 -o {folder}.pt")
+    assert [c.split()[2] for c in cmds if c.split()[1] == "evaluate"] == [f"{folder}/seed{k}.pt" for k in (4, 5, 6)]
+    out = make("-n", f"PYTHON={sys.executable}", "POLICY_SEEDS=0,x")
+    assert out.returncode != 0 and "POLICY_SEEDS must be whole numbers" in out.stderr
+
+
+@pytest.mark.slow
+def test_policy_seeds_write_each_seeds_run_and_a_rerun_does_nothing(tmp_path):
+    args = ["PRESET=tiny", f"ROOT={tmp_path}", "POLICY_SEEDS=0,1", f"MOOD={sys.executable} -m mood_cli --threads 1",
+            f"PYTHON={sys.executable}"]
+    first = make(*args)
+    assert first.returncode == 0, first.stdout + first.stderr
+    assert first.stdout.count(" train-policy ") == 1
+    folder = tmp_path / "InvertedPendulum" / "r0" / "reinforce-low" / "MOOD-CRL"
+    for k in (0, 1):
+        assert (folder / f"seed{k}.pt").is_file() and (folder / f"seed{k}.eval.json").is_file()
+        assert yaml.safe_load((folder / f"seed{k}" / "config.yaml").read_text())["seed"] == k
+    second = make(*args)
+    assert second.returncode == 0 and "Nothing to be done" in second.stdout
 
 
 @pytest.mark.slow
