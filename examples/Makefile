@@ -63,6 +63,8 @@ endif
 R := $(REPLICATE)
 E := $(ROOT)/$(ENV)/r$(R)
 comma := ,
+empty :=
+space := $(empty) $(empty)
 POLICY_SEEDS ?= $(R)
 PSEEDS := $(subst $(comma), ,$(POLICY_SEEDS))
 ifneq ($(shell echo '$(PSEEDS)' | grep -xE '[0-9]+( [0-9]+)*'),$(strip $(PSEEDS)))
@@ -71,7 +73,7 @@ endif
 POLICIES := $(foreach s,$(PSEEDS),$(E)/$(SETTING)/$(METHOD)/seed$(s).pt)
 POLICY := $(firstword $(POLICIES))
 # one seed: --seed K -o its file; several: --seeds K,L,... -o the folder's .pt, which writes each seedK.pt in it
-SEED_ARGS := $(if $(word 2,$(PSEEDS)),--seeds $(subst $(eval) ,$(comma),$(strip $(PSEEDS))) -o $(E)/$(SETTING)/$(METHOD).pt,--seed $(PSEEDS) -o $(POLICY))
+SEED_ARGS := $(if $(word 2,$(PSEEDS)),--seeds $(subst $(space),$(comma),$(strip $(PSEEDS))) -o $(E)/$(SETTING)/$(METHOD).pt,--seed $(PSEEDS) -o $(POLICY))
 # the flow worlds' score compared with c (the other worlds have no density to score)
 OOD := --ood-cut $(OOD_CUT)$(if $(filter crl rl,$(WORLD)), --ood-score $(OOD_SCORE))
 # --quality low / medium, or the preset's episode range; at most MAX_ROWS transitions

@@ -32,7 +32,6 @@ from mood_cli.core.fitting import batched, fit, resolve_device
 from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.envs.real import env_facts, resolve_env
-from mood_cli.envs.specs import TerminationRule
 from mood_cli.models.flows import TupleFlow
 from mood_cli.models.layers import ACTIVATIONS
 from mood_cli.models.termination import TERMINATION_MODES, termination_rule
@@ -134,7 +133,7 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
     world.eval()
     clf, term = termination_rule(world.facts, data.next_observations, data.terminals, cfg.termination,
                                  cfg.termination_epochs, cfg.seed, device, run.log)
-    world.rule = TerminationRule(world.facts["termination"]).to(device)  # the rule termination_rule settled
+    world.rule_changed()
     errors = {"train": one_step_errors(world, data, cfg.error_rows, device)}
     if test is not None:
         errors["test"] = one_step_errors(world, test, cfg.error_rows, device)

@@ -32,7 +32,7 @@ class WorldModel(nn.Module):
         self.facts = dict(facts)  # env_id, obs_dim, act_dim, action bounds, termination, max_steps
         self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
         self.termination_model: TerminationClassifier | None = None  # a learned rule (world_from_checkpoint)
-        self.rule = TerminationRule(self.facts.get("termination") or [])  # the known rule, as tensors
+        self.rule = TerminationRule(self.facts.get("termination") or [])  # facts["termination"], as tensors
 
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
@@ -90,6 +90,10 @@ class WorldModel(nn.Module):
         """
         raise MoodError(f"a {self.kind} world cannot answer counterfactual queries (it has no invertible model "
                         "of the tuple to abduct the noise from): ask the interventional query, or use a flow world")
+
+    def rule_changed(self) -> None:
+        """Rebuild :attr:`rule` from ``facts["termination"]`` after it was settled in place (fit-mapper)."""
+        self.rule = TerminationRule(self.facts.get("termination") or []).to(self.rule.dims.device)
 
     @torch.no_grad()
     def terminated(self, nxt: Tensor) -> Tensor:
