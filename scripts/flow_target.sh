@@ -8,20 +8,32 @@
 # It fits only the next-target flow and world, with the replicate's budgets read from its own delta flow's and
 # world's run folders (epochs, seed), so the two differ in the target alone.
 set -euo pipefail
+if [ $# -lt 3 ]; then echo "usage: bash scripts/flow_target.sh ROOT ENV R [OUT]" >&2; exit 2; fi
 ROOT=$1; ENV=$2; R=$3
 E=$ROOT/$ENV/r$R
 OUT=${4:-$E/target-next}
 MOOD=${MOOD:-.venv/bin/mood --threads 1}
 PYTHON=${PYTHON:-.venv/bin/python}
-read -r GRAPH FLOW_EPOCHS MAPPER_EPOCHS QUANTILE < <("$PYTHON" - "$E" <<'PY'
+for f in low.h5 medium.h5 medium-episodes.h5 models/world-crl-low.pt models/flow-crl-low/config.yaml \
+         models/world-crl-low/config.yaml; do
+  if [ ! -f "$E/$f" ]; then
+    echo "error: $E/$f does not exist: build replicate $R of $ENV first (snakemake ... $E/eval-low.json)" >&2
+    exit 2
+  fi
+done
+settings=$("$PYTHON" - "$E" <<'PY'
 import sys, yaml
 e = sys.argv[1]
 flow = yaml.safe_load(open(f"{e}/models/flow-crl-low/config.yaml"))
 world = yaml.safe_load(open(f"{e}/models/world-crl-low/config.yaml"))
-assert flow["target"] == "delta", f"{e}/models/flow-crl-low.pt is not the delta-target flow"
+if flow["target"] != "delta":
+    print(f"error: {e}/models/flow-crl-low.pt is not the delta-target flow: compare with a delta replicate",
+          file=sys.stderr)
+    sys.exit(2)
 print(flow["graph"], flow["epochs"], world["epochs"], world["logp_quantile"])
 PY
-)
+) || exit 2
+read -r GRAPH FLOW_EPOCHS MAPPER_EPOCHS QUANTILE <<< "$settings"
 mkdir -p "$OUT"
 [ -f "$OUT/flow-crl-next-low.pt" ] || $MOOD fit-flow "$E/low.h5" --graph "$GRAPH" --target next --epochs "$FLOW_EPOCHS" \
   --seed "$R" --resume -q -o "$OUT/flow-crl-next-low.pt"
