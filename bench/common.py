@@ -26,16 +26,29 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads"
 
 
+def calls_for(fn: Callable[[], object], seconds: float) -> int:
+    """The fewest of 1, 2, 5, 10, 20, ... calls of ``fn`` that take at least ``seconds`` (as
+    :meth:`timeit.Timer.autorange`): a timing of a few 0.1 ms calls is a window too short for this VM's
+    scheduler and clock drift to average out."""
+    for i in range(60):
+        n = (1, 2, 5)[i % 3] * 10 ** (i // 3)
+        if seconds_per_call(fn, n) * n >= seconds:
+            return n
+    raise RuntimeError("a call that takes no time")
+
+
+def seconds_per_call(fn: Callable[[], object], number: int) -> float:
+    """Wall seconds per call of ``number`` calls of ``fn`` in a row."""
+    t = time.perf_counter()
+    for _ in range(number):
+        fn()
+    return (time.perf_counter() - t) / number
+
+
 def best_of(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> float:
     """Median seconds per call over ``repeat`` timings of ``number`` calls (after one warm-up)."""
     fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t) / number)
-    return statistics.median(times)
+    return statistics.median(seconds_per_call(fn, number) for _ in range(repeat))
 
 
 def build_worlds(env_id: str, workdir: Path, kinds=("MOOD-CRL", "MOOD-RL", "MLP", "MOPO")) -> dict:

@@ -1,10 +1,12 @@
 """World-model steps per second, batched, against the real MuJoCo env's steps per second.
 
-    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024] [--compile] [--fused]
+    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024] [--kinds MOOD-CRL ...]
+        [--compile] [--fused]
 
-Prints one table per env: steps/s of each model kind at each batch size and the ratio to the
-real env stepped with random actions (one env, gymnasium's own wrappers, in the same run: the
-mean of a reading just before and one just after the models, since this VM's speed drifts).
+Prints one table per env: steps/s of each model kind at each batch size and its ratio to the real env
+stepped with random actions (one env, gymnasium's own wrappers). Each ratio is paired: the model and the
+real env are timed in turn, 5 times for at least 0.2 s each, and the ratio is the median of the 5 pairs'
+ratios, since this VM's speed drifts by up to a third within a minute.
 With ``--compile`` each kind also gets a row for its step through ``torch.compile``
 (:mod:`mood_cli.models.compiled`, rows padded to a power of two; compile time not counted), and
 the largest difference from the eager step's next states and log-likelihoods. With ``--fused`` the flow
@@ -15,34 +17,43 @@ to ``FUSED_MAX_ROWS`` rows, the eager step above; compile time not counted), wit
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
 import torch
-from common import best_of, build_worlds, machine
+from common import best_of, build_worlds, calls_for, machine, seconds_per_call
 
 from mood_cli.envs.real import make_env
 from mood_cli.models.compiled import RowCompiled
 from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep
 
 T = TypeVar("T")
+ROUNDS = 5  # paired readings of each model and batch
 
 
-def real_steps_per_second(env_id: str, steps: int = 5000) -> float:
+def real_env_step(env_id: str, steps: int = 5000) -> Callable[[], None]:
+    """One step of the real env (one env, gymnasium's own wrappers) per call, with ``steps`` seeded random
+    actions in turn and a reset at each episode's end."""
     env = make_env(env_id)  # gymnasium.make, with MuJoCo warnings kept out of MUJOCO_LOG.TXT
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(steps)]
+    at = iter(range(1 << 62))
 
-    def run() -> None:
-        for a in actions:
-            _, _, term, trunc, _ = env.step(a)
-            if term or trunc:
-                env.reset()
+    def step() -> None:
+        _, _, term, trunc, _ = env.step(actions[next(at) % steps])
+        if term or trunc:
+            env.reset()
 
-    return steps / best_of(run, repeat=3)
+    return step
+
+
+def real_steps_per_second(env_id: str, steps: int = 5000) -> float:
+    step = real_env_step(env_id, steps)
+    return 1 / best_of(step, repeat=3, number=steps)
 
 
 def around_real_env(env_id: str, work: Callable[[], T]) -> tuple[float, float, float, T]:
@@ -64,12 +75,22 @@ def batch(world, starts: torch.Tensor, b: int) -> tuple[torch.Tensor, torch.Tens
     return s, a
 
 
-def time_step(world, starts: torch.Tensor, step: Callable, b: int) -> float:
-    """Median seconds of one ``step(s, a)`` on a batch of ``b`` (after a warm-up call, which compiles)."""
+def paired_rates(real: Callable[[], None], step: Callable, world, starts: torch.Tensor, b: int,
+                 rounds: int = ROUNDS, seconds: float = 0.2) -> tuple[float, float, float]:
+    """Steps/s of ``step(s, a)`` on a batch of ``b`` and of the real env, timed in turn ``rounds`` times
+    for at least ``seconds`` each (after a warm-up call, which compiles): ``(model, real, ratio)``, each the
+    median over the rounds, the ratio of each round's pair. This VM's speed drifts by up to a third within
+    a minute (and drops after minutes of matrix products), so a ratio is only as good as its two readings
+    are close in time."""
     s, a = batch(world, starts, b)
     world.generator = torch.Generator().manual_seed(0)
     with torch.inference_mode():
-        return best_of(lambda: step(s, a), repeat=5, number=3)
+        model = lambda: step(s, a)  # noqa: E731
+        model()
+        n_model, n_real = calls_for(model, seconds), calls_for(real, seconds)
+        pairs = [(b / seconds_per_call(model, n_model), 1 / seconds_per_call(real, n_real)) for _ in range(rounds)]
+    return (statistics.median(m for m, _ in pairs), statistics.median(r for _, r in pairs),
+            statistics.median(m / r for m, r in pairs))
 
 
 def compiled_step(world) -> Callable:
@@ -113,6 +134,7 @@ def main() -> None:
     ap.add_argument("--envs", nargs="+", default=["InvertedPendulum-v5", "Hopper-v5", "Walker2d-v5",
                                                     "HalfCheetah-v5"])
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 256, 1024])
+    ap.add_argument("--kinds", nargs="+", default=["MOOD-CRL", "MOOD-RL", "MLP", "MOPO"], help="world kinds to time")
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--compile", action="store_true", help="also time each world's step through torch.compile")
     ap.add_argument("--fused", action="store_true", help="also time the flow worlds' step through numba kernels")
@@ -120,32 +142,29 @@ def main() -> None:
     print(f"machine: {machine()}")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="mood-bench-"))
     for env_id in args.envs:
-        worlds = build_worlds(env_id, work / env_id)
+        worlds = build_worlds(env_id, work / env_id, kinds=args.kinds)
 
+        real = real_env_step(env_id)
         errors: dict[str, float] = {}
-
-        def time_models(worlds=worlds, errors=errors) -> dict[str, list[float]]:
-            rates: dict[str, list[float]] = {}
-            for kind, (world, starts) in worlds.items():
-                steps = {kind: world.step}
-                if args.compile:
-                    steps[f"{kind} compiled"] = compiled_step(world)
-                if args.fused and kind.startswith("MOOD"):
-                    steps[f"{kind} fused"] = fused_step(world)
-                for name, step in steps.items():
-                    for b in args.batches:
-                        rates.setdefault(name, []).append(b / time_step(world, starts, step, b))
-                    if name != kind:
-                        small = [b for b in args.batches if b <= FUSED_MAX_ROWS] or args.batches
-                        errors[name] = max(step_error(world, starts, step, b) for b in (max(small), max(args.batches)))
-            return rates
-
-        real, before, after, rates = around_real_env(env_id, time_models)
-        print(f"\n{env_id}: real env {real:,.0f} steps/s (random actions, 1 env; {before:,.0f} before the "
-              f"models, {after:,.0f} after)")
+        rates: dict[str, list[tuple[float, float, float]]] = {}
+        for kind, (world, starts) in worlds.items():
+            steps = {kind: world.step}
+            if args.compile:
+                steps[f"{kind} compiled"] = compiled_step(world)
+            if args.fused and kind.startswith("MOOD"):
+                steps[f"{kind} fused"] = fused_step(world)
+            for name, step in steps.items():
+                rates[name] = [paired_rates(real, step, world, starts, b) for b in args.batches]
+                if name != kind:
+                    small = [b for b in args.batches if b <= FUSED_MAX_ROWS] or args.batches
+                    errors[name] = max(step_error(world, starts, step, b) for b in (max(small), max(args.batches)))
+        reals = [r for row in rates.values() for _, r, _ in row]
+        print(f"\n{env_id}: real env {statistics.median(reals):,.0f} steps/s (random actions, 1 env; median of "
+              f"the readings paired with the models', {min(reals):,.0f}-{max(reals):,.0f}); a ratio is the "
+              f"median of its {ROUNDS} pairs")
         print(f"{'model':19s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
         for kind, row in rates.items():
-            print(f"{kind:19s} " + " ".join(f"{f'{r:,.0f} ({r / real:5.1f}x)':>22s}" for r in row))
+            print(f"{kind:19s} " + " ".join(f"{f'{m:,.0f} ({x:6.2f}x)':>22s}" for m, _, x in row))
         for kind, err in errors.items():
             print(f"{kind}: largest |difference| from the eager step (s' and log p) {err:.1e}")
 

@@ -180,3 +180,22 @@ def test_fused_without_numba_is_one_clear_error(ip_world, monkeypatch):
     monkeypatch.setattr(train_policy, "fused_available", lambda: False)
     with pytest.raises(MoodError, match=r"--fused needs numba.*pip install numba"):
         train_policy.check_train_policy(TrainPolicyConfig(world=str(ip_world), fused=True, output="x.pt"))
+
+
+@needs_numba
+@pytest.mark.parametrize("inputs", [3, 8, 26, 41])
+def test_the_kernels_product_adds_its_terms_in_input_order(inputs):
+    """The kernels' product (eight inputs a sweep) is, bit for bit, one float32 term added at a time in
+    input order, then the bias: the order a row's result must not depend on."""
+    from mood_cli.models import fused_kernels
+
+    rng = np.random.default_rng(inputs)
+    x = rng.standard_normal((5, inputs)).astype(np.float32)
+    wt = rng.standard_normal((inputs, 37)).astype(np.float32)
+    b = rng.standard_normal(37).astype(np.float32)
+    out = np.empty((5, 37), np.float32)
+    fused_kernels._linear(x, wt, b, out)
+    want = np.zeros((5, 37), np.float32)
+    for i in range(inputs):
+        want = want + x[:, i:i + 1] * wt[i]
+    assert np.array_equal(out, want + b)
