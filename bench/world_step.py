@@ -17,6 +17,7 @@ to ``FUSED_MAX_ROWS`` rows, the eager step above; compile time not counted), wit
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import tempfile
 from collections.abc import Callable
@@ -41,7 +42,7 @@ def real_env_step(env_id: str, steps: int = 5000) -> Callable[[], None]:
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(steps)]
-    at = iter(range(1 << 62))
+    at = itertools.count()
 
     def step() -> None:
         _, _, term, trunc, _ = env.step(actions[next(at) % steps])
