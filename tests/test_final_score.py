@@ -124,3 +124,19 @@ def test_the_replicate_is_the_first_rR_folder_below_the_root():
     assert replicate_of(Path("Hopper/r2/ppo-low/MOOD-CRL/seed2/config.yaml")) == 2
     assert replicate_of(Path("Hopper/ppo-low/MOOD-CRL/seed0/config.yaml")) is None
     assert replicate_of(Path("Hopper/r1x/online-ppo/seed0/config.yaml")) is None
+
+
+def test_a_panel_with_fewer_runs_than_the_fullest_cell_says_so():
+    """The grid figure's panel title names the methods whose spread covers fewer replicates."""
+    from mood_cli.stages.report import _short_of
+
+    def runs(n):
+        return [{"replicate": r, "curve": [(0, 1.0)]} for r in range(n)]
+
+    cells = {("E", "ppo-low", "Online"): runs(3), ("E", "ppo-low", "MOOD-CRL"): runs(2),
+             ("E", "ppo-low", "MLP"): runs(2), ("E", "ppo-medium", "Online"): runs(3),
+             ("E", "ppo-medium", "MOOD-CRL"): runs(3), ("E", "reinforce-low", "MOOD-CRL"): runs(1),
+             ("E", "reinforce-low", "MLP"): runs(2), ("E", "reinforce-low", "Online"): runs(3)}
+    assert _short_of(cells, "E", "ppo-low", 3) == "\n2 of 3 runs, Online 3"
+    assert _short_of(cells, "E", "ppo-medium", 3) == ""
+    assert _short_of(cells, "E", "reinforce-low", 3) == "\nMOOD-CRL 1, MLP 2 of 3 runs"

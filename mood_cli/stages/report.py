@@ -401,6 +401,19 @@ def read_json_object(path: Path, fix: str = "archive the experiment again with s
     return res if isinstance(res, dict) else {}
 
 
+def _short_of(cells: dict, env: str, setting: str, full: int) -> str:
+    """A second title line for a panel whose methods' spreads cover fewer units than the fullest cell's (a
+    cell still being run, a failed run): ``"2 of 3 runs, Online 3"``, or each short method's count."""
+    counts = {m: len(_units(rs)) for m in METHODS if (rs := cells.get((env, setting, m)))}
+    short = {m: n for m, n in counts.items() if n < full}
+    if not short:
+        return ""
+    whole = [m for m, n in counts.items() if n == full]
+    if len(set(short.values())) == 1 and len(whole) < len(short):
+        return f"\n{next(iter(short.values()))} of {full} runs" + "".join(f", {m} {full}" for m in whole)
+    return "\n" + ", ".join(f"{m} {n}" for m, n in short.items()) + f" of {full} runs"
+
+
 def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path, caption: str) -> None:
     import matplotlib
 
@@ -408,6 +421,7 @@ def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path, caption: 
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(len(envs), len(SETTINGS), figsize=(13, 3.2 * len(envs)), dpi=110, squeeze=False)
+    full = max((len(_units(rs)) for rs in cells.values() if rs), default=0)
     for i, env in enumerate(envs):
         for j, setting in enumerate(SETTINGS):
             ax = axes[i][j]
@@ -418,7 +432,9 @@ def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path, caption: 
             top = tops.get((env, setting.split("-")[1]))
             if top is not None:
                 ax.axhline(top, color="k", lw=2, ls="--", label="top 10% of data")
-            ax.set_title(f"{env}: {setting.replace('-', ' (')} data)", fontsize=9)
+            title = f"{env}: {setting.replace('-', ' (')} data)"
+            title += _short_of(cells, env, setting, full)
+            ax.set_title(title, fontsize=9)
             ax.grid(alpha=0.3)
             if i == len(envs) - 1:
                 ax.set_xlabel("policy-training episodes")
