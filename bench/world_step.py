@@ -135,7 +135,8 @@ def main() -> None:
     ap.add_argument("--envs", nargs="+", default=["InvertedPendulum-v5", "Hopper-v5", "Walker2d-v5",
                                                     "HalfCheetah-v5"])
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 256, 1024])
-    ap.add_argument("--kinds", nargs="+", default=["MOOD-CRL", "MOOD-RL", "MLP", "MOPO"], help="world kinds to time")
+    kinds = ["MOOD-CRL", "MOOD-RL", "MLP", "MOPO"]
+    ap.add_argument("--kinds", nargs="+", default=kinds, choices=kinds, help="world kinds to time")
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--compile", action="store_true", help="also time each world's step through torch.compile")
     ap.add_argument("--fused", action="store_true", help="also time the flow worlds' step through numba kernels")

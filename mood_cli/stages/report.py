@@ -432,9 +432,7 @@ def _grid_figure(cells: dict, tops: dict, envs: list[str], path: Path, caption: 
             top = tops.get((env, setting.split("-")[1]))
             if top is not None:
                 ax.axhline(top, color="k", lw=2, ls="--", label="top 10% of data")
-            title = f"{env}: {setting.replace('-', ' (')} data)"
-            title += _short_of(cells, env, setting, full)
-            ax.set_title(title, fontsize=9)
+            ax.set_title(f"{env}: {setting.replace('-', ' (')} data){_short_of(cells, env, setting, full)}", fontsize=9)
             ax.grid(alpha=0.3)
             if i == len(envs) - 1:
                 ax.set_xlabel("policy-training episodes")
