@@ -200,3 +200,5 @@ def test_collect_writes_the_same_arrays_whatever_the_thread_count(tmp_path):
         assert np.array_equal(getattr(a, k), getattr(b, k)), k
     versions = json.loads(a.attrs["versions"])
     assert {"torch", "mujoco", "gymnasium", "numpy", "zuko", "h5py"} <= set(versions)
+    # the CPU too: another instruction set can give other last bits (docs/environments.md)
+    assert versions["cpu"] and versions["cpu_capability"]

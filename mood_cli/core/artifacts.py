@@ -31,6 +31,7 @@ __all__ = [
     "copy_file",
     "write_csv",
     "sha256_file",
+    "cpu_name",
     "versions",
     "provenance",
     "save_checkpoint",
@@ -104,8 +105,22 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def cpu_name() -> str:
+    """The CPU's model name (Linux's ``/proc/cpuinfo``; elsewhere what :mod:`platform` reports)."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine()
+
+
 def versions() -> dict[str, str]:
-    """Versions of everything that can change a result."""
+    """Versions of everything that can change a result, and the CPU it ran on.
+
+    The same seed and releases give the same bytes on the same kind of CPU. Another CPU can give other last
+    bits: torch picks its vectorised kernels by the CPU's instruction set (``cpu_capability``: AVX2,
+    AVX512, ...), and a kernel of another vector width sums in another order.
+    """
     import gymnasium
     import h5py
     import mujoco
@@ -122,6 +137,8 @@ def versions() -> dict[str, str]:
         "mujoco": mujoco.__version__,
         "numpy": numpy.__version__,
         "h5py": h5py.__version__,
+        "cpu": cpu_name(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
     }.items()}
 
 
