@@ -202,3 +202,5 @@ def test_collect_writes_the_same_arrays_whatever_the_thread_count(tmp_path):
     assert {"torch", "mujoco", "gymnasium", "numpy", "zuko", "h5py"} <= set(versions)
     # the CPU too: another instruction set can give other last bits (docs/environments.md)
     assert versions["cpu"] and versions["cpu_capability"]
+    # and the thread count it ran with: one, whatever --threads said
+    assert [json.loads(load_dataset(p).attrs["versions"])["torch_threads"] for p in paths] == ["1", "1"]

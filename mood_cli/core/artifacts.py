@@ -115,11 +115,13 @@ def cpu_name() -> str:
 
 
 def versions() -> dict[str, str]:
-    """Versions of everything that can change a result, and the CPU it ran on.
+    """Versions of everything that can change a result, the CPU it ran on and torch's thread count.
 
-    The same seed and releases give the same bytes on the same kind of CPU. Another CPU can give other last
-    bits: torch picks its vectorised kernels by the CPU's instruction set (``cpu_capability``: AVX2,
-    AVX512, ...), and a kernel of another vector width sums in another order.
+    The same seed and releases give the same bytes on the same kind of CPU at the same thread count. Another
+    CPU can give other last bits: torch picks its vectorised kernels by the CPU's instruction set
+    (``cpu_capability``: AVX2, AVX512, ...), and a kernel of another vector width sums in another order.
+    Another thread count can too: torch splits a matrix product's sums over its threads (``torch_threads``,
+    the intra-op threads when the artifact was written; ``collect`` runs on one whatever ``--threads`` says).
     """
     import gymnasium
     import h5py
@@ -139,6 +141,7 @@ def versions() -> dict[str, str]:
         "h5py": h5py.__version__,
         "cpu": cpu_name(),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "torch_threads": torch.get_num_threads(),
     }.items()}
 
 
