@@ -1,0 +1,50 @@
+output: runs/paper/InvertedPendulum/r2/online-reinforce/seed2.pt
+world: null
+env: InvertedPendulum-v5
+data: null
+algo: reinforce
+episodes: 5000
+seed: 2
+seeds: null
+lr: null
+batch_episodes: null
+eval_every: 100
+eval_episodes: 20
+logp_threshold: null
+max_steps: null
+alpha: null
+device: cpu
+quiet: true
+resume: true
+setting: online-reinforce
+ood_cut: null
+ood_score: null
+ood_bootstrap: null
+gamma: null
+hidden: null
+max_grad_norm: null
+critic_lr: null
+gae_lambda: null
+ppo_clip: null
+ppo_epochs: null
+minibatch_size: null
+episodes_per_update: null
+batch_size: null
+reward_scale: null
+steps_per_episode: null
+tensorboard: false
+env_module: null
+compile: false
+fused: false
+method: Online
+env_id: InvertedPendulum-v5
+logp_threshold_used: null
+algo_config:
+  lr: 0.0001
+  gamma: 0.99
+  hidden:
+  - 64
+  - 64
+  batch_episodes: 50
+  episodes_per_update: 1
+  max_grad_norm: 10.0

@@ -1,0 +1,52 @@
+output: runs/paper/InvertedPendulum/r2/optidice-low/seed2.pt
+world: null
+env: null
+data: runs/paper/InvertedPendulum/r2/low.h5
+algo: optidice
+episodes: 3000
+seed: 2
+seeds: null
+lr: null
+batch_episodes: null
+eval_every: 100
+eval_episodes: 20
+logp_threshold: null
+max_steps: null
+alpha: 0.1
+device: cpu
+quiet: true
+resume: true
+setting: optidice-low
+ood_cut: null
+ood_score: null
+ood_bootstrap: null
+gamma: null
+hidden: null
+max_grad_norm: null
+critic_lr: null
+gae_lambda: null
+ppo_clip: null
+ppo_epochs: null
+minibatch_size: null
+episodes_per_update: null
+batch_size: null
+reward_scale: null
+steps_per_episode: null
+tensorboard: false
+env_module: null
+compile: false
+fused: false
+method: OptiDICE
+env_id: InvertedPendulum-v5
+logp_threshold_used: null
+algo_config:
+  alpha: 0.1
+  gamma: 0.99
+  lr: 0.0003
+  hidden:
+  - 256
+  - 256
+  batch_size: 512
+  reward_scale: 0.1
+  steps_per_episode: 10
+  batch_episodes: 10
