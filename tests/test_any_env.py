@@ -203,4 +203,4 @@ def test_collect_writes_the_same_arrays_whatever_the_thread_count(tmp_path):
     # the CPU too: another instruction set can give other last bits (docs/environments.md)
     assert versions["cpu"] and versions["cpu_capability"]
     # and the thread count it ran with: one, whatever --threads said
-    assert [json.loads(load_dataset(p).attrs["versions"])["torch_threads"] for p in paths] == ["1", "1"]
+    assert [json.loads(d.attrs["versions"])["torch_threads"] for d in (a, b)] == ["1", "1"]

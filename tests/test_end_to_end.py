@@ -46,7 +46,7 @@ def test_pipeline_on_inverted_pendulum(tmp_path):
     assert len(load_dataset(r / "medium.h5")) == 100
     flow = load_checkpoint(r / "flow.pt", "flow")
     assert flow["adjacency"].shape == (10, 10) and flow["provenance"]["inputs"]["data"]["sha256"]
-    assert flow["provenance"]["versions"]["torch_threads"] == "1"  # a fit's bits depend on the thread count
+    assert flow["provenance"]["versions"]["torch_threads"] == "1"  # a large fit's bits can depend on it
     world = load_checkpoint(r / "world.pt", "world")
     assert world["one_step_errors"]["test"]["rows"] == 100 and np.isfinite(world["logp_threshold"])
     policy_blob = load_checkpoint(r / "policy.pt", "policy")
