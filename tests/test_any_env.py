@@ -157,8 +157,8 @@ def test_bad_envs_and_env_specs_get_one_line(tmp_path, ip_data):
         cli_error("graph", "complete", "--env", TOY, "--env-spec", bad, "-o", g, needles=(needle,), out=g)
     bad.write_text("state: [a, b, c, d]\n")
     cli_error("fit-mapper", ip_data, "--kind", "mlp", "--env-spec", bad, "-o", g, needles=("built-in table",), out=g)
-    cli_error("split", ip_data, "--episodes", "0:1", "--env-module", "m", "-o", out,
-              needles=("--env-module MODULE needs --env",), out=out)
+    cli_error("split", ip_data, "--episodes", "0:1", "--env-module", "no_such_module_xyz", "-o", out,
+              needles=("could not import module 'no_such_module_xyz'",), out=out)
     cli_error("split", ip_data, "--episodes", "0:1", "--env", "Hopper-v5", "-o", out,
               needles=("collected on InvertedPendulum-v5",), out=out)
 

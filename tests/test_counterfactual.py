@@ -239,7 +239,7 @@ def bad_inputs(tmp_path_factory, ip_data):
     ("unknown action source", ["--actions", "sideways"], "is not one of data, random"),
     ("truth on the grid", ["WORLD=grid.pt", "DATA=grid.h5", "--truth"], "cannot restore the simulator state"),
     ("--env of another env", ["--env", "Hopper-v5"], "but --env says Hopper-v5"),
-    ("--env-module without --env", ["--env-module", "json"], "--env-module MODULE needs --env"),
+    ("--env-module that does not import", ["--env-module", "no_such_module_xyz"], "could not import module"),
     ("--do without a value", ["--do", "pole_angle"], "must be NAME=VALUE with a number VALUE"),
 ])
 def test_cli_bad_input(ip_world, ip_data, bad_inputs, tmp_path, case, args, needle):

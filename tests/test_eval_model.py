@@ -83,6 +83,20 @@ def test_eval_model_writes_tables_plot_json_and_a_run_folder(setup):
     assert (setup["dir"] / "eval_run" / "result.json").is_file()
 
 
+def test_eval_model_drops_the_horizons_no_run_covers(setup, tmp_path):
+    """A horizon longer than every run of consecutive steps is left out with one line; the others are scored."""
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["eval-model", str(setup["crl"]), "--data", str(setup["low"]), "--other",
+                              str(setup["other"]), "--horizons", "1,3,5000", "--starts", "5", "--rows", "50",
+                              "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "horizon(s) 5000 dropped: no run of consecutive steps" in res.output
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert sorted({int(r["horizon"]) for r in rows if r["measure"] == "open_loop"}) == [1, 3]
+    assert {r["step"] for r in rows if r["measure"] == "open_loop"} == {"fused"}  # 5 starts: auto's kernels
+    assert "5000" not in (out / "results.md").read_text()
+
+
 def test_eval_model_bad_inputs(setup, tmp_path):
     base = ["--data", str(setup["low"]), "--other", str(setup["other"])]
     out = tmp_path / "out"

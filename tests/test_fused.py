@@ -1,7 +1,9 @@
-"""The numba step of flow worlds (``--fused``) against the torch step it replaces at small batches."""
+"""The numba step of flow worlds (``--step fused``, what ``--step auto`` runs) against the torch step it replaces
+at small batches."""
 
 from __future__ import annotations
 
+import csv
 import math
 from pathlib import Path
 
@@ -15,7 +17,7 @@ from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep, fused_available
 from mood_cli.models.worlds import world_from_checkpoint
 from mood_cli.models.worlds.model_env import ModelEnv
 
-needs_numba = pytest.mark.skipif(not fused_available(), reason="--fused needs numba")
+needs_numba = pytest.mark.skipif(not fused_available(), reason="the fused step needs numba")
 
 
 @pytest.fixture(scope="module")
@@ -75,17 +77,17 @@ def test_the_check_kernel_flags_what_usable_and_the_termination_rule_flag():
 
 @needs_numba
 def test_fused_rollout_cuts_and_terminates_like_the_torch_rollout(ip_world):
-    """A ModelEnv with ``fused=True`` steps the same episodes: equal flags and cut counts, states within 1e-5;
+    """A ModelEnv with ``step="fused"`` steps the same episodes: equal flags and cut counts, states within 1e-5;
     above FUSED_MAX_ROWS it steps through torch, bit for bit."""
     blob = load_checkpoint(ip_world, "world")
     world = world_from_checkpoint(blob)
     starts = blob["start_states"]
-    probe = ModelEnv(world, starts)
+    probe = ModelEnv(world, starts, step="eager")
     probe.reset(FUSED_MAX_ROWS, 3)
     first = probe.step(torch.arange(FUSED_MAX_ROWS), torch.linspace(-3, 3, FUSED_MAX_ROWS)[:, None])
     c = float(first.log_p.median())  # a threshold that cuts some episodes early
     kw = {"threshold": c, "max_steps": 30, "factor_thresholds": blob["factor_thresholds"]}
-    plain, fast = ModelEnv(world, starts, **kw), ModelEnv(world, starts, fused=True, **kw)
+    plain, fast = ModelEnv(world, starts, step="eager", **kw), ModelEnv(world, starts, step="fused", **kw)
     with torch.no_grad():
         for rows in (5, FUSED_MAX_ROWS + 8):
             plain.reset(rows, 3), fast.reset(rows, 3)
@@ -114,21 +116,38 @@ def test_fused_refuses_worlds_it_has_no_kernel_for(ip_data, tmp_path):
     run_fit_mapper(FitMapperConfig(str(ip_data), output=str(tmp_path / "mlp.pt"), kind="mlp", epochs=1,
                                    hidden=(16,), quiet=True))
     blob = load_checkpoint(tmp_path / "mlp.pt", "world")
-    with pytest.raises(MoodError, match="flow world"):
-        ModelEnv(world_from_checkpoint(blob), blob["start_states"], fused=True)
+    with pytest.raises(MoodError, match="--step fused cannot run: the fused kernels step a flow world"):
+        ModelEnv(world_from_checkpoint(blob), blob["start_states"], step="fused")
+    auto = ModelEnv(world_from_checkpoint(blob), blob["start_states"])  # auto: eager, saying why
+    assert auto.step_choice.kind == "eager" and "flow world" in auto.step_choice.reason
 
 
 @needs_numba
-def test_train_policy_fused_trains_in_the_causal_world(ip_world, tmp_path):
-    """`train-policy --fused` runs end to end and records the option in the checkpoint's config."""
+def test_train_policy_steps_fused_by_default_and_records_it(ip_world, tmp_path):
+    """`train-policy` in a flow world runs the fused step by default, says so in config.yaml and log.txt and
+    records it in the checkpoint; the same seed, threads and step kind give the same bits."""
+    import yaml
+
     from mood_cli.stages.configs import TrainPolicyConfig
     from mood_cli.stages.train_policy import run_train_policy
 
-    out = tmp_path / "pi.pt"
-    res = run_train_policy(TrainPolicyConfig(world=str(ip_world), algo="ppo", episodes=20, eval_every=10,
-                                             eval_episodes=2, fused=True, output=str(out), quiet=True))
-    assert out.exists() and res.final_real_return > 0
-    assert load_checkpoint(out, "policy")["provenance"]["config"]["fused"] is True
+    outs = [tmp_path / "a.pt", tmp_path / "b.pt"]
+    for out in outs:
+        res = run_train_policy(TrainPolicyConfig(world=str(ip_world), algo="ppo", episodes=20, eval_every=10,
+                                                 eval_episodes=2, output=str(out), quiet=True))
+        assert out.exists() and res.final_real_return > 0
+    blobs = [load_checkpoint(out, "policy") for out in outs]
+    assert blobs[0]["world_step"] == "fused" and blobs[0]["provenance"]["config"]["step_used"] == "fused"
+    assert blobs[0]["provenance"]["config"]["step"] == "auto"
+    config = yaml.safe_load((tmp_path / "a" / "config.yaml").read_text())
+    assert config["step"] == "auto" and config["step_used"] == "fused"
+    assert "world step: fused (auto: numba kernels" in (tmp_path / "a" / "log.txt").read_text()
+    weights = [{k: v for k, v in b.items() if isinstance(v, torch.Tensor)} for b in blobs]
+    assert weights[0].keys() == weights[1].keys() and all(torch.equal(weights[0][k], weights[1][k])
+                                                          for k in weights[0])
+    rows = [[{k: v for k, v in row.items() if k != "wall_s"}
+             for row in csv.DictReader((tmp_path / n / "metrics.csv").open())] for n in ("a", "b")]
+    assert rows[0] == rows[1] and len(rows[0]) == 3
 
 
 @needs_numba
@@ -153,14 +172,17 @@ def test_a_rows_kernel_result_does_not_depend_on_its_batch(ip_world):
 
 @needs_numba
 def test_the_gymnasium_world_env_steps_fused(ip_world):
-    """``mood/World-v0`` with ``fused=True``: a standard env, the torch env's episode within float rounding."""
+    """``mood/World-v0`` steps fused by default: a standard env, the eager env's episode within float rounding;
+    ``fused=True`` is still accepted (deprecated)."""
     import gymnasium as gym
     from gymnasium.utils.env_checker import check_env
 
     import mood_cli  # noqa: F401  (registers mood/World-v0)
 
-    plain = gym.make("mood/World-v0", world=str(ip_world))
-    fast = gym.make("mood/World-v0", world=str(ip_world), fused=True)
+    plain = gym.make("mood/World-v0", world=str(ip_world), step="eager")
+    fast = gym.make("mood/World-v0", world=str(ip_world))
+    assert fast.unwrapped.model_env.step_choice.kind == "fused"
+    assert gym.make("mood/World-v0", world=str(ip_world), fused=True).unwrapped.model_env.step_choice.kind == "fused"
     check_env(fast.unwrapped, skip_render_check=True)
     (o1, _), (o2, _) = plain.reset(seed=4), fast.reset(seed=4)
     assert (o1 == o2).all()
@@ -173,13 +195,31 @@ def test_the_gymnasium_world_env_steps_fused(ip_world):
             break
 
 
-def test_fused_without_numba_is_one_clear_error(ip_world, monkeypatch):
+def test_fused_without_numba_is_one_clear_error_and_auto_falls_back(ip_world, monkeypatch):
+    from mood_cli.models import steps
     from mood_cli.stages import train_policy
     from mood_cli.stages.configs import TrainPolicyConfig
 
     monkeypatch.setattr(train_policy, "fused_available", lambda: False)
-    with pytest.raises(MoodError, match=r"--fused needs numba.*pip install numba"):
-        train_policy.check_train_policy(TrainPolicyConfig(world=str(ip_world), fused=True, output="x.pt"))
+    monkeypatch.setattr(steps, "fused_available", lambda: False)
+    for cfg in (TrainPolicyConfig(world=str(ip_world), step="fused", output="x.pt"),
+                TrainPolicyConfig(world=str(ip_world), fused=True, output="x.pt")):  # the deprecated spelling
+        with pytest.raises(MoodError, match=r"fused step needs numba.*pip install numba"):
+            train_policy.check_train_policy(cfg)
+    blob = load_checkpoint(ip_world, "world")
+    choice = steps.choose_step(world_from_checkpoint(blob), "auto")
+    assert choice.kind == "eager" and choice.reason == "auto: numba is not installed (pip install numba)"
+
+
+def test_step_options_that_contradict_or_do_not_apply_are_refused(ip_world):
+    from mood_cli.stages.configs import TrainPolicyConfig
+    from mood_cli.stages.train_policy import check_train_policy
+
+    for cfg, match in ((TrainPolicyConfig(world=str(ip_world), step="eager", fused=True), "contradict --step"),
+                       (TrainPolicyConfig(world=str(ip_world), step="turbo"), "unknown --step 'turbo'"),
+                       (TrainPolicyConfig(env="InvertedPendulum-v5", step="fused"), "--step apply to training")):
+        with pytest.raises(MoodError, match=match):
+            check_train_policy(cfg)
 
 
 @needs_numba

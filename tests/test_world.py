@@ -125,13 +125,14 @@ def test_fast_inverse_matches_the_full_inverse(ip_world):
 
 
 def test_compiled_step_agrees_with_the_eager_step(ip_world):
-    """``compile=True`` (torch.compile, rows padded to a power of two) gives the eager rollout within 1e-5."""
+    """``step="compiled"`` (torch.compile, rows padded to a power of two) gives the eager rollout within 1e-5."""
     blob = load_checkpoint(ip_world, "world")
     world = world_from_checkpoint(blob)
     starts, c = blob["start_states"], blob["logp_threshold"]
-    eager = ModelEnv(world, starts, threshold=c, max_steps=30, factor_thresholds=blob["factor_thresholds"])
+    eager = ModelEnv(world, starts, threshold=c, max_steps=30, factor_thresholds=blob["factor_thresholds"],
+                     step="eager")
     fast = ModelEnv(world, starts, threshold=c, max_steps=30, factor_thresholds=blob["factor_thresholds"],
-                    compile=True)
+                    step="compiled")
     with torch.no_grad():
         for rows in (3, 1):  # padded to 4, and a graph of its own
             eager.reset(rows, 7), fast.reset(rows, 7)

@@ -38,9 +38,31 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 app.add_typer(graph_app, name="graph")
 
 
-@app.callback()
-def _main(threads: Annotated[int, typer.Option(help="Torch CPU threads (0 = torch's default). Give "
-                                                    "each of several parallel stages 1.")] = 0) -> None:
+@app.callback(invoke_without_command=True)
+def _main(ctx: typer.Context,
+          threads: Annotated[int, typer.Option(help="Torch CPU threads (0 = torch's default). Give "
+                                                    "each of several parallel stages 1.")] = 0,
+          version: Annotated[bool, typer.Option("--version", help="Print mood's version and exit (with -v, the "
+                                                                  "versions record every artifact's provenance "
+                                                                  "holds).")] = False,
+          verbose: Annotated[bool, typer.Option("--verbose", "-v", help="With --version: the versions record "
+                                                                        "too.")] = False) -> None:
+    if version:
+        from mood_cli import __version__
+
+        typer.echo(f"mood {__version__}")
+        if verbose:
+            if threads > 0:
+                import torch
+                torch.set_num_threads(threads)
+            from mood_cli.core.artifacts import versions
+
+            for key, value in versions().items():
+                typer.echo(f"{key}: {value}")
+        raise typer.Exit()
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit()
     if threads > 0:
         import torch
         torch.set_num_threads(threads)
@@ -130,6 +152,8 @@ def report(cfg: ReportConfig, res: Any) -> None:
 @config_command(app, "eval-model", EvalModelConfig, run="mood_cli.stages.eval_model:run_eval_model")
 def eval_model(cfg: EvalModelConfig, res: Any) -> None:
     """One-step and open-loop H-step errors of world models on the training split and another split."""
+    for note in res.notes:
+        console.print(note)
     _echo_table(res.table_markdown, res.table_path, res.csv_path, res.plot_path)
 
 

@@ -30,10 +30,12 @@ EnvSpec = Annotated[Path | None, typer.Option(help="Env spec YAML: the variable 
 
 
 def _env(env: str | None, env_module: str | None) -> str | None:
-    from mood_cli.envs.real import canonical_env_id
+    """``--env`` (with ``--env-module``); ``--env-module`` alone imports the module the graph's env needs."""
+    from mood_cli.envs.real import canonical_env_id, import_named_module
 
     if env_module and not env:
-        raise MoodError("--env-module MODULE needs --env EnvId (the id the module registers)")
+        import_named_module(env_module)
+        return None
     return canonical_env_id(env, env_module) if env else None
 
 
@@ -45,6 +47,7 @@ def check(
     env_spec: EnvSpec = None,
 ) -> None:
     """Validate a graph against an env and print its nodes, edges and DAG generations."""
+    from mood_cli.envs.real import check_env_id
     from mood_cli.graphs.check import check_graph, format_check
     from mood_cli.graphs.format import load_graph
 
@@ -53,6 +56,7 @@ def check(
         env_id = _env(env, env_module) or g.env
         if not env_id:
             raise MoodError(f"graph {graph} names no env: pass --env ENV (e.g. --env Hopper-v5)")
+        check_env_id(env_id, f"graph {graph}")  # a file's MODULE:EnvId is imported only if the user named it
         return check_graph(g, env_id, str(env_spec) if env_spec else None)
 
     res = guarded(go)

@@ -114,6 +114,16 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
+def _dist_version(name: str) -> str:
+    """An installed distribution's version without importing it, or ``none``."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "none"
+
+
 def versions() -> dict[str, str]:
     """Versions of everything that can change a result, the CPU it ran on and torch's thread count.
 
@@ -139,6 +149,7 @@ def versions() -> dict[str, str]:
         "mujoco": mujoco.__version__,
         "numpy": numpy.__version__,
         "h5py": h5py.__version__,
+        "numba": _dist_version("numba"),  # the fused world step's kernels (mood_cli.models.steps)
         "cpu": cpu_name(),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "torch_threads": torch.get_num_threads(),

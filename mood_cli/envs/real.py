@@ -3,8 +3,14 @@
 An env id is any gymnasium id whose observation and action spaces are 1-D :class:`gymnasium.spaces.Box`
 vectors with finite action bounds, MuJoCo or not, or a user's own env as ``module:EnvId`` (gymnasium's
 syntax: ``module`` is imported first, so its ``gymnasium.register`` calls run; the working directory is
-on the import path). ``--env-module MODULE --env EnvId`` is the same id, ``MODULE:EnvId``, and that form
-is what data sets and checkpoints record, so later stages find the env with no flags.
+on the import path for that import). ``--env-module MODULE --env EnvId`` is the same id, ``MODULE:EnvId``, and
+that form is what data sets and checkpoints record.
+
+A module is imported only when the user names it (:func:`name_env_module`): on the command line
+(``--env MODULE:EnvId``, ``--env-module MODULE``) or in the env spec they pass. A data set, checkpoint or
+Minari folder that records ``MODULE:EnvId`` is a file that may come from anyone, and importing runs the
+module's code: such an id is refused with one error line saying which module it wants and how to allow it
+(``--env-module MODULE``), before anything is written.
 
 The facts of an env (:func:`env_facts`): dimensions, action bounds and the time limit come from the
 env; variable names and the termination rule from mood's built-in table, else from an env spec YAML
@@ -33,7 +39,7 @@ from mood_cli.envs.rollouts import StepResult
 from mood_cli.envs.specs import builtin_spec, identifiers, load_env_spec
 
 __all__ = ["KNOWN_MUJOCO_WARNINGS", "SUPPORTED", "canonical_env_id", "check_env_id", "resolve_env", "make_env",
-           "env_facts", "RealEnv"]
+           "env_facts", "RealEnv", "name_env_module", "import_named_module"]
 
 SUPPORTED = ("mood supports any gymnasium env whose observation and action spaces are 1-D Box vectors (e.g. "
              "InvertedPendulum-v5, Swimmer-v5, Ant-v5, Pendulum-v1, mood/Grid15x15-v0) and your own as "
@@ -50,31 +56,62 @@ def _mujoco_warning(message: str) -> None:
         print(f"MuJoCo warning: {message}", file=sys.stderr)
 
 
-def _import_env_module(module: str, env_id: str) -> None:
-    """Import the module that registers ``env_id`` (from the working directory or the Python path)."""
-    if os.getcwd() not in sys.path:
-        sys.path.append(os.getcwd())
+#: the env modules the user named in this process (:func:`name_env_module`): the only ones mood imports
+_NAMED_MODULES: set[str] = set()
+
+
+def name_env_module(module: str) -> None:
+    """Record that the user named ``module`` (``--env MODULE:EnvId``, ``--env-module MODULE``, their env spec),
+    so that :func:`check_env_id` may import it."""
+    _NAMED_MODULES.add(module)
+
+
+def import_named_module(module: str, source: str = "--env-module") -> None:
+    """``--env-module MODULE`` alone: the user names ``module`` and it is imported now (its registrations run)."""
+    name_env_module(module)
+    _import_env_module(module, module, source)
+
+
+def _import_env_module(module: str, env_id: str, source: str) -> None:
+    """Import the module that registers ``env_id``, if the user named it (the working directory is on the
+    import path for that import only)."""
+    if module not in _NAMED_MODULES:
+        raise MoodError(f"{source} names the env '{env_id}', whose module '{module}' mood would have to import, and "
+                        f"importing runs its code: mood imports only a module you name; if you trust it, pass "
+                        f"--env-module {module}")
+    cwd = os.getcwd()
+    added = cwd not in sys.path
+    if added:
+        sys.path.append(cwd)
     try:
         importlib.import_module(module)
     except Exception as exc:  # noqa: BLE001 - a user's module can raise anything on import
         raise MoodError(f"could not import module '{module}' for env '{env_id}' ({type(exc).__name__}: "
                         f"{str(exc)[:120]}): fix the module or put it on PYTHONPATH; {SUPPORTED}") from None
+    finally:
+        if added and cwd in sys.path:
+            sys.path.remove(cwd)
 
 
 def canonical_env_id(env: str, env_module: str | None = None) -> str:
-    """``MODULE:EnvId`` for ``--env-module MODULE --env EnvId``; any other id unchanged."""
+    """``MODULE:EnvId`` for ``--env-module MODULE --env EnvId``; any other id unchanged. The user gave both,
+    so the module is theirs to import (:func:`name_env_module`)."""
     if env_module and ":" not in env:
-        return f"{env_module}:{env}"
-    if env_module:
+        env = f"{env_module}:{env}"
+    elif env_module:
         raise MoodError(f"--env {env} already names its module: drop --env-module {env_module}")
+    module = env.rpartition(":")[0]
+    if module:
+        name_env_module(module)
     return env
 
 
-def check_env_id(env_id: str) -> str:
-    """Import an id's module (``module:EnvId``) and check that gymnasium registers the env; returns its name."""
+def check_env_id(env_id: str, source: str = "the input") -> str:
+    """Import an id's module (``module:EnvId``, if the user named it) and check that gymnasium registers the
+    env; returns its name. ``source`` names where the id came from, for the error line."""
     module, _, name = env_id.rpartition(":")
     if module:
-        _import_env_module(module, env_id)
+        _import_env_module(module, env_id, source)
     if name not in gym.registry:
         raise MoodError(f"unknown env id '{env_id}': {SUPPORTED}")
     return name
@@ -85,9 +122,10 @@ def resolve_env(data_env_id: str | None, cli_env: str | None, env_module: str | 
     """The env of a stage: the one its input names, else ``--env`` (with ``--env-module``), checked.
 
     Both given must agree (``--env`` may add the module prefix); neither is a :class:`MoodError`.
+    ``--env-module`` alone names the module the input's id needs (and imports it).
     """
     if env_module and not cli_env:
-        raise MoodError("--env-module MODULE needs --env EnvId (the id the module registers)")
+        import_named_module(env_module, source)
     cli = canonical_env_id(cli_env, env_module) if cli_env else None
     if cli and data_env_id and cli.rpartition(":")[2] != data_env_id.rpartition(":")[2]:
         raise MoodError(f"{source} was collected on {data_env_id} but --env says {cli}: drop --env, or pass "
@@ -96,7 +134,7 @@ def resolve_env(data_env_id: str | None, cli_env: str | None, env_module: str | 
     if not env_id:
         raise MoodError(f"{source} names no env: pass --env ENV (the gymnasium id it was collected on, or "
                         "module:EnvId for your own), or stamp it once with `mood split --env ENV`")
-    check_env_id(env_id)
+    check_env_id(env_id, source)
     return env_id
 
 

@@ -31,9 +31,8 @@ from mood_cli.models.worlds.base import EXPLODED
 
 __all__ = ["FusedFlowStep", "FUSED_MAX_ROWS", "NO_NUMBA", "fused_available"]
 
-FUSED_MAX_ROWS = 32  # above this the torch step is as fast (bench/world_step.py --fused)
-NO_NUMBA = ("--fused needs numba, which is not installed: pip install numba (or the project's [fast] extra), "
-            "or drop --fused")
+FUSED_MAX_ROWS = 32  # above this the torch step is as fast (bench/world_step.py --steps eager fused)
+NO_NUMBA = "the fused step needs numba, which is not installed: pip install numba, or use --step eager"
 
 
 def fused_available() -> bool:
@@ -45,7 +44,7 @@ def _code(act: nn.Module | None, codes: dict[str, int]) -> int:
     name = type(act).__name__
     if name not in codes or (name == "LeakyReLU" and act.negative_slope != 0.01) or (
             name == "ELU" and act.alpha != 1.0):
-        raise MoodError(f"--fused has no kernel for the flow's activation {act!r}: drop --fused")
+        raise MoodError(f"the fused kernels have no kernel for the flow's activation {act!r}")
     return codes[name]
 
 
@@ -56,15 +55,31 @@ class FusedFlowStep:
     it copies the masked weights at construction.
     """
 
+    @staticmethod
+    def check(world: Any) -> None:
+        """Refuse a world the kernels cannot step (one :class:`MoodError` saying why)."""
+        flow, mapper = getattr(world, "flow", None), getattr(world, "mapper", None)
+        if flow is None or not getattr(world, "separable", False) or mapper.tail is None:
+            raise MoodError(f"the fused kernels step a flow world with a masked flow (MOOD-CRL, MOOD-RL); this "
+                            f"world is {world.kind!r}{'' if flow is None else ' without one'}")
+        from mood_cli.models.worlds.flow import FlowWorld
+
+        overridden = [m for m in ("predict", "predict_factors", "predict_drawn", "terminated")
+                      if getattr(type(world), m) is not getattr(FlowWorld, m)]
+        if overridden:  # the kernels compute FlowWorld's own step, not a subclass's
+            raise MoodError(f"the fused kernels compute the flow world's own step, and {type(world).__name__} "
+                            f"overrides {', '.join(overridden)}")
+        from mood_cli.models.fused_kernels import ACTIVATION_CODES
+
+        _code(flow._masked_layers()[0][0][2], ACTIVATION_CODES)
+
     def __init__(self, world: Any) -> None:
         if not fused_available():
             raise MoodError(NO_NUMBA)
+        self.check(world)
         from mood_cli.models import fused_kernels as k
 
-        flow, mapper = getattr(world, "flow", None), getattr(world, "mapper", None)
-        if flow is None or not getattr(world, "separable", False) or mapper.tail is None:
-            raise MoodError(f"--fused runs the step of a flow world with a masked flow (MOOD-CRL, MOOD-RL); this "
-                            f"world is {world.kind!r}{'' if flow is None else ' without one'}: drop --fused")
+        flow, mapper = world.flow, world.mapper
         self.kernels = k
         self.obs_dim, self.act_dim, self.passes = world.obs_dim, world.act_dim, int(world.passes)
         self.delta = flow.target == "delta"

@@ -32,8 +32,13 @@ RESUME = {"help": "Continue a killed run from its run folder's resume.pt (same o
 OUTPUT = {"help": "Output file.", "flags": ("-o", "--output"), "path": True}
 CHECKPOINT_EVERY = "Write resume.pt every N epochs (0: never)."
 ACTIVATION = "Activation: tanh, relu, elu, leaky_relu or silu."
-ENV_MODULE = {"help": "Import this module first (it registers your env with gymnasium); the same as --env "
-                      "MODULE:EnvId."}
+STEP_HELP = ("How a world's step runs: auto (the fastest correct one: a flow world's numba kernels up to 32 "
+             "rows a call on the CPU, else eager torch), eager, fused (the kernels; needs numba) or compiled "
+             "(torch.compile: ~10 s of compiling per batch size, a C++ compiler). Recorded as step_used in "
+             "config.yaml.")
+ENV_MODULE = {"help": "Import this module first (it registers your env with gymnasium): the same as --env "
+                      "MODULE:EnvId, or alone, the module an input's recorded MODULE:EnvId needs (mood imports no "
+                      "module a file names unless you name it)."}
 
 
 def _shown(value: Any) -> str:
@@ -235,15 +240,11 @@ class TrainPolicyConfig:
         "help": "Also write metrics.csv's scalars as TensorBoard event files in the run folder (needs the "
                 "optional tensorboard extra of the package, or pip install tensorboard).", "flags": ("--tensorboard",)})
     env_module: str | None = field(default=None, metadata=ENV_MODULE)
+    step: str = field(default="auto", metadata={"help": STEP_HELP})
     compile: bool = field(default=False, metadata={
-        "help": "Run the world's step through torch.compile (inductor, needs a C++ compiler; falls back to eager "
-                "with a warning): 1.5-3x faster at batches of 1-64 episodes, about 10 s of compiling per batch "
-                "size, results equal to eager within ~1e-6, not bit for bit.", "flags": ("--compile",)})
-    fused: bool = field(default=False, metadata={
-        "help": "Run a flow world's step (MOOD-CRL, MOOD-RL) for batches of up to 32 episodes in numba kernels "
-                "on the CPU (needs numba: pip install numba): 3-6x faster than eager torch at 1-10 episodes, a "
-                "few seconds of compiling on first use, results equal to torch's within ~1e-6 relative, not bit "
-                "for bit.", "flags": ("--fused",)})
+        "help": "Deprecated: the same as --step compiled.", "flags": ("--compile",)})
+    fused: bool = field(default=False, metadata={"help": "Deprecated: the same as --step fused.",
+                                                 "flags": ("--fused",)})
 
 
 @dataclass
@@ -274,6 +275,7 @@ class ReportConfig:
         "help": "Instead of RUNS: an experiment folder of examples/Makefile (or its archive of logs, `make "
                 "archive`); draws the paper's figure and table, and lists every counted run in runs.csv.",
         "path": True})
+    env_module: str | None = field(default=None, metadata=ENV_MODULE)
 
 
 @dataclass
@@ -354,6 +356,7 @@ class EvalModelConfig:
     json: str | None = field(default=None, metadata={"help": "Also write the results as JSON to this file.",
                                                      "flags": ("--json",), "path": True})
     device: str = field(default="auto", metadata={"help": DEVICE_HELP})
+    step: str = field(default="auto", metadata={"help": STEP_HELP})
 
 
 STAGE_CONFIGS: dict[str, type] = {

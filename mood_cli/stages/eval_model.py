@@ -25,18 +25,21 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from mood_cli.core.artifacts import atomic_write, check_output_dir, load_checkpoint, provenance, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
+from mood_cli.models.steps import choose_step, point_predictor
 from mood_cli.models.worlds import check_world, world_from_checkpoint
 from mood_cli.models.worlds.base import WorldModel, usable
 from mood_cli.stages.configs import EvalModelConfig, parse_world_spec
@@ -54,6 +57,7 @@ class EvalModelResult:
     table_path: Path
     csv_path: Path
     plot_path: Path
+    notes: list[str]  # what the run left out, and why (horizons no run of the data covers)
 
 
 def world_label(blob: dict[str, Any]) -> str:
@@ -82,9 +86,12 @@ def consecutive_run(data: TransitionData) -> np.ndarray:
 
 @torch.no_grad()
 def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, starts: int, seed: int,
-                     device: torch.device, run: np.ndarray | None = None) -> dict[str, float]:
-    """The open-loop ``horizon``-step error from up to ``starts`` seeded start rows (see the module)."""
+                     device: torch.device, run: np.ndarray | None = None,
+                     predict: Callable[[Tensor, Tensor], tuple[Tensor, Tensor]] | None = None) -> dict[str, float]:
+    """The open-loop ``horizon``-step error from up to ``starts`` seeded start rows (see the module);
+    ``predict(s, a) -> (s', r)`` is the world's point prediction as its step runs (default: eager)."""
     run = consecutive_run(data) if run is None else run
+    predict = predict or point_predictor(world, choose_step(world, "eager"))
     ok = np.flatnonzero(run >= horizon)
     if len(ok) == 0:
         return {"starts": 0, "s_mae": float("nan"), "r_mae": float("nan"), "unusable": float("nan"),
@@ -94,7 +101,7 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
     s = torch.as_tensor(data.observations[pick], device=device)  # only the start rows go to the device
     unusable = torch.zeros(len(pick), dtype=torch.bool, device=device)
     for k in range(horizon):
-        nxt, r, _ = world.predict_mean(s, torch.as_tensor(data.actions[pick + k], device=device))
+        nxt, r = predict(s, torch.as_tensor(data.actions[pick + k], device=device))
         good = usable(nxt, r)
         unusable |= ~good
         s = torch.where(good[:, None], nxt, s)
@@ -133,15 +140,22 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
         blobs.append((label, path, blob))
     runs = {k: consecutive_run(d) for k, d in splits.items()}
     longest = max(int(r.max()) for r in runs.values())
-    too_long = [h for h in cfg.horizons if all(int(r.max()) < h for r in runs.values())]
-    if too_long:
-        raise MoodError(f"horizon {too_long[0]} is longer than any run of consecutive steps in {cfg.data} and "
-                        f"{cfg.other} (longest {longest}): lower --horizons, or evaluate on whole episodes "
-                        "(`mood split --episodes A:B` without --max-rows)")
+    horizons = tuple(h for h in cfg.horizons if h <= longest)
+    if not horizons:
+        raise MoodError(f"every horizon ({', '.join(map(str, cfg.horizons))}) is longer than any run of consecutive "
+                        f"steps in {cfg.data} and {cfg.other} (longest {longest}): lower --horizons, or evaluate on "
+                        "whole episodes (`mood split --episodes A:B` without --max-rows)")
     run = StageRun(out, asdict(cfg))
-    run.open()
-    rows = [row for label, _path, blob in blobs for row in _measure(cfg, label, blob, splits, runs, device, run)]
-    md = _markdown(rows, cfg.horizons)
+    run.open({"horizons_used": list(horizons)})
+    notes = []
+    if horizons != tuple(cfg.horizons):
+        dropped = ", ".join(str(h) for h in cfg.horizons if h not in horizons)
+        notes.append(f"horizon(s) {dropped} dropped: no run of consecutive steps in {cfg.data} or {cfg.other} is "
+                     f"that long (longest {longest})")
+        run.log(notes[-1])
+    rows = [row for label, _path, blob in blobs
+            for row in _measure(cfg, horizons, label, blob, splits, runs, device, run)]
+    md = _markdown(rows, horizons)
     out.mkdir(parents=True, exist_ok=True)
     paths = out / "results.md", out / "results.csv", out / "results.png"
     with atomic_write(paths[0]) as tmp:
@@ -155,25 +169,31 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
             tmp.write_text(json.dumps({"rows": rows, "provenance": prov}, indent=2, default=str))
     with atomic_write(out / "provenance.json") as tmp:
         tmp.write_text(json.dumps(prov, indent=2, default=str))
-    res = EvalModelResult(out, rows, md, *paths)
+    res = EvalModelResult(out, rows, md, *paths, notes)
     run.finish(res)
     return res
 
 
-def _measure(cfg: EvalModelConfig, label: str, blob: dict[str, Any], splits: dict[str, TransitionData],
-             runs: dict[str, np.ndarray], device: torch.device, run: StageRun) -> list[dict[str, Any]]:
+def _measure(cfg: EvalModelConfig, horizons: tuple[int, ...], label: str, blob: dict[str, Any],
+             splits: dict[str, TransitionData], runs: dict[str, np.ndarray], device: torch.device,
+             run: StageRun) -> list[dict[str, Any]]:
     """One world's rows: the one-step MAE and the open-loop error at each horizon, per split."""
     world = world_from_checkpoint(blob).to(device).eval()
     kind = world_label(blob)
+    choice = choose_step(world, cfg.step, device)
+    run.log(f"{label}: world step {choice.kind} ({choice.reason})")
+    predict = point_predictor(world, choice)
     rows: list[dict[str, Any]] = []
     for name, d in splits.items():
         one = one_step_errors(world, d, cfg.rows, device)
         rows.append({"world": label, "kind": kind, "split": name, "measure": "one_step", "horizon": 1,
                      "starts": one["rows"], "s_mae": one["s_next_mae"], "r_mae": one["reward_mae"],
-                     "unusable": 1 - one["finite_fraction"], "s_median": float("nan"), "s_p90": float("nan")})
-        for h in cfg.horizons:
-            e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name])
-            rows.append({"world": label, "kind": kind, "split": name, "measure": "open_loop", "horizon": h, **e})
+                     "unusable": 1 - one["finite_fraction"], "s_median": float("nan"), "s_p90": float("nan"),
+                     "step": "eager"})
+        for h in horizons:
+            e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name], predict)
+            rows.append({"world": label, "kind": kind, "split": name, "measure": "open_loop", "horizon": h, **e,
+                         "step": choice.kind})
             run.log(f"{label} {name} H={h}: s' {e['s_mae']:.5g} r {e['r_mae']:.5g} ({e['starts']} starts)")
     return rows
 

@@ -39,8 +39,8 @@ def run_evaluate(cfg: EvaluateConfig) -> EvaluateResult:
         policy = UniformPolicy(torch.tensor(facts["action_low"]), torch.tensor(facts["action_high"]), cfg.seed)
     else:
         blob = load_checkpoint(cfg.policy, "policy")
-        env_id = resolve_env(None, cfg.env, cfg.env_module) if cfg.env or cfg.env_module else resolve_env(
-            blob["env_id"], None)
+        env_id = resolve_env(None, cfg.env, cfg.env_module) if cfg.env else resolve_env(
+            blob["env_id"], None, cfg.env_module, f"the policy {cfg.policy}")
         facts = env_facts(env_id)
         pc = blob["policy_config"]
         if (pc["obs_dim"], pc["act_dim"]) != (facts["obs_dim"], facts["act_dim"]):

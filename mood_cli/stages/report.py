@@ -132,7 +132,11 @@ def run_report(cfg: ReportConfig) -> ReportResult:
     env_id = envs[0]
     rows: list[dict] = []
     if cfg.random_episodes > 0:
+        from mood_cli.envs.real import resolve_env
         from mood_cli.stages.evaluate import EvaluateConfig, run_evaluate
+
+        # the runs' config.yaml names the env: a file, so its module is imported only if named (--env-module)
+        resolve_env(env_id, None, cfg.env_module, f"the run folder {cfg.runs[0]}")
         ev = run_evaluate(EvaluateConfig(env=env_id, episodes=cfg.random_episodes, random=True)).eval
         rows.append({"method": "Random policy", "return": ev.mean, "se": ev.se, "last_return": ev.mean,
                      "last_se": ev.se, "seeds": 1, "episodes": cfg.random_episodes})

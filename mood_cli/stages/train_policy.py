@@ -40,13 +40,14 @@ from mood_cli.data.datasets import load_dataset
 from mood_cli.envs.real import RealEnv, env_facts, resolve_env
 from mood_cli.envs.rollouts import BatchEnv, EpisodeBatch
 from mood_cli.models.fused import NO_NUMBA, fused_available
+from mood_cli.models.steps import STEP_KINDS
 from mood_cli.models.worlds import WorldModel, world_from_checkpoint
 from mood_cli.models.worlds.flow import FACTORS
 from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
 from mood_cli.stages.configs import TrainPolicyConfig
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS", "setup_run",
-           "finish_run", "Training", "check_train_policy"]
+           "finish_run", "Training", "check_train_policy", "step_kind"]
 
 ALL_ALGOS = (*ALGOS, "optidice")
 
@@ -73,6 +74,15 @@ def method_label(world_blob: dict | None, algo: str) -> str:
     return world_blob["world_kind"].upper()
 
 
+def step_kind(cfg: TrainPolicyConfig) -> str:
+    """``--step``, or what the deprecated ``--compile`` / ``--fused`` stand for (one clear MoodError if they
+    contradict it)."""
+    aliases = [kind for kind, on in (("compiled", cfg.compile), ("fused", cfg.fused)) if on]
+    if len(aliases) > 1 or (aliases and cfg.step not in ("auto", aliases[0])):
+        raise MoodError(f"--compile and --fused (deprecated) contradict --step {cfg.step}: give --step alone")
+    return aliases[0] if aliases else cfg.step
+
+
 def check_train_policy(cfg: TrainPolicyConfig) -> None:
     """Refuse a bad combination of options (one clear MoodError)."""
     if cfg.algo not in ALL_ALGOS:
@@ -84,18 +94,17 @@ def check_train_policy(cfg: TrainPolicyConfig) -> None:
     elif (cfg.world is None) == (cfg.env is None) or cfg.data:
         raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
                         "--data is for --algo optidice")
-    if cfg.env_module and not cfg.env:
-        raise MoodError("--env-module MODULE needs --env EnvId (the id the module registers)")
     alias = {True: "bootstrap", False: "terminal", None: cfg.ood_cut}[cfg.ood_bootstrap]
     if cfg.ood_cut is not None and cfg.ood_cut != alias:
         raise MoodError(f"--ood-{alias} (deprecated) contradicts --ood-cut {cfg.ood_cut}: give --ood-cut alone")
     check_applicable(cfg)
-    if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None or cfg.compile):
-        raise MoodError("--logp-threshold, --max-steps and --compile apply to training in a --world model: "
-                        "drop them")
-    if cfg.world is None and cfg.fused:
-        raise MoodError("--fused runs the step of a --world model: drop it for Online and OptiDICE")
-    if cfg.fused and not fused_available():
+    step = step_kind(cfg)
+    if step not in STEP_KINDS:
+        raise MoodError(f"unknown --step '{step}': choose one of {', '.join(STEP_KINDS)}")
+    if cfg.world is None and (cfg.logp_threshold is not None or cfg.max_steps is not None or step != "auto"):
+        raise MoodError("--logp-threshold, --max-steps and --step apply to training in a --world model: "
+                        "drop them for Online and OptiDICE")
+    if step == "fused" and not fused_available():
         raise MoodError(NO_NUMBA)
     if cfg.world is None and (alias is not None or cfg.ood_score is not None):
         raise MoodError("--ood-cut, --ood-score and --ood-bootstrap/--ood-terminal apply to training in a world "
@@ -187,11 +196,11 @@ def _train_env(cfg: TrainPolicyConfig, blob: dict | None, device: torch.device,
     threshold = cfg.logp_threshold if cfg.logp_threshold is not None else thresholds.get(score)
     c = float("-inf") if threshold is None else threshold
     cut = cfg.ood_cut or ("bootstrap" if cfg.ood_bootstrap else "terminal")  # --ood-bootstrap: deprecated alias
+    env_id = resolve_env(blob["facts"]["env_id"], None, cfg.env_module, f"the world {cfg.world}")
     built = world_from_checkpoint(blob)
     env = ModelEnv(built if world is None else world, blob["start_states"], c, cfg.max_steps, device, cut=cut,
-                   score=score, factor_thresholds=blob.get("factor_thresholds"), compile=cfg.compile,
-                   fused=cfg.fused)
-    return env, blob["facts"]["env_id"], threshold
+                   score=score, factor_thresholds=blob.get("factor_thresholds"), step=step_kind(cfg))
+    return env, env_id, threshold
 
 
 def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
@@ -222,8 +231,11 @@ def setup_run(cfg: TrainPolicyConfig, out: Path, blob: dict | None, device: torc
         agent.policy.to(device)
     method = method_label(blob, cfg.algo)
     run = StageRun(out, asdict(cfg), cfg.resume, cfg.quiet)
-    return agent, train_env, run, {"method": method, "env_id": env_id, "logp_threshold_used": threshold,
-                                   "algo_config": asdict(agent.config)}
+    record = {"method": method, "env_id": env_id, "logp_threshold_used": threshold,
+              "algo_config": asdict(agent.config)}
+    if isinstance(train_env, ModelEnv):  # the step kind that ran is part of the result's recipe
+        record |= {"step_used": train_env.step_choice.kind, "step_reason": train_env.step_choice.reason}
+    return agent, train_env, run, record
 
 
 def finish_run(cfg: TrainPolicyConfig, out: Path, run: StageRun, agent: Agent, record: dict[str, Any],
@@ -234,7 +246,8 @@ def finish_run(cfg: TrainPolicyConfig, out: Path, run: StageRun, agent: Agent, r
     final, score = history[-1], final_score([(h[0], h[1]) for h in history])
     ckpt = {**policy.to_checkpoint(), "env_id": env_id, "algo": cfg.algo, "method": method,
             "final_eval": {"episodes": final[0], "mean": final[1], "se": final[2], "final_return": score},
-            "provenance": provenance("train-policy", asdict(cfg),
+            "world_step": record.get("step_used"),
+            "provenance": provenance("train-policy", {**asdict(cfg), "step_used": record.get("step_used")},
                                      {k: v for k, v in (("world", cfg.world), ("data", cfg.data)) if v})}
     save_checkpoint(out, "policy", ckpt)
     res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in history), method, score, final[1])
@@ -252,6 +265,8 @@ class Training:
         state = run.state
         self.start = int(state["done"]) if state is not None else 0
         run.open(record, resumed=f"resumed after {self.start} episodes", tensorboard=cfg.tensorboard)
+        if "step_used" in record:
+            run.log(f"world step: {record['step_used']} ({record['step_reason']})")
         self.evaluate = Evaluator(cfg, record["env_id"], run, agent, device,
                                   train_env if isinstance(train_env, ModelEnv) else None)
         self.gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler

@@ -11,9 +11,11 @@ Example (it needs a world checkpoint of ``mood fit-mapper``, so the test suite s
 model returned a non-finite value; ``ModelEnv``'s ``cut="bootstrap"``, so the learner decides what a
 cut means), or at the time limit. ``info["log_p"]`` holds the
 log-likelihood (``inf`` for models without a density). It vectorises with
-``gymnasium.make_vec("mood/World-v0", num_envs=8, world=...)``; ``compile=True`` runs the world's
-step through ``torch.compile`` (:mod:`mood_cli.models.compiled`) and ``fused=True`` a flow world's step through
-numba kernels (:mod:`mood_cli.models.fused`), which matters most here, one row a step.
+``gymnasium.make_vec("mood/World-v0", num_envs=8, world=...)``. ``step`` says how the world's step runs
+(:mod:`mood_cli.models.steps`): ``auto`` (the default) runs a flow world's step in numba kernels on the CPU,
+which matters most here, one row a step; ``eager``, ``fused`` and ``compiled`` choose one;
+``env.unwrapped.model_env.step_choice`` says which runs. ``compile=True`` and ``fused=True`` are the deprecated
+spellings of ``step="compiled"`` and ``step="fused"``.
 """
 
 from __future__ import annotations
@@ -39,13 +41,14 @@ class WorldEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, world: str | Path, logp_threshold: float | None = None,
-                 max_episode_steps: int | None = None, device: str = "cpu", compile: bool = False,
-                 fused: bool = False) -> None:
+                 max_episode_steps: int | None = None, device: str = "cpu", step: str = "auto",
+                 compile: bool = False, fused: bool = False) -> None:
+        if compile or fused:
+            step = "compiled" if compile else "fused"
         model, blob = load_world(world)
         c = logp_threshold if logp_threshold is not None else blob.get("logp_threshold")
         self.model_env = ModelEnv(model, blob["start_states"], float("-inf") if c is None else c,
-                                  max_episode_steps, device, cut="bootstrap", compile=compile,
-                                  fused=fused)
+                                  max_episode_steps, device, cut="bootstrap", step=step)
         facts = blob["facts"]
         n = int(facts["obs_dim"])
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)

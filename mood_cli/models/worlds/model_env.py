@@ -17,11 +17,9 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor
 
-from mood_cli.core.errors import MoodError
 from mood_cli.envs.rollouts import StepResult
-from mood_cli.models.compiled import RowCompiled
-from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep
-from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.models.steps import choose_step, world_predictor
+from mood_cli.models.worlds.base import WorldModel
 from mood_cli.models.worlds.flow import FACTORS
 
 __all__ = ["ModelEnv", "OOD_CUTS", "OOD_SCORES", "step_together"]
@@ -36,9 +34,9 @@ class ModelEnv:
     Episodes start from states drawn from the data set's episode starts. A step is cut as out of
     distribution when its score is below ``threshold`` or when the model returns a non-finite or
     exploded value (above ``EXPLODED``); such a prediction is replaced by the current state and zero
-    reward so it cannot poison the policy gradient. With ``compile=True`` the world's prediction
-    (:meth:`predict`) runs through ``torch.compile``; with ``fused=True`` a flow world's prediction for up to
-    ``FUSED_MAX_ROWS`` rows runs in numba kernels (:mod:`mood_cli.models.fused`). ``cut_counts`` counts the
+    reward so it cannot poison the policy gradient. ``step`` says how the world's prediction (:attr:`predict`)
+    runs (:mod:`mood_cli.models.steps`: ``auto``, the default, the fastest correct one; ``eager``, ``fused``,
+    ``compiled``); :attr:`step_choice` holds the kind that runs and why. ``cut_counts`` counts the
     cut steps and, of those, the ones whose factor (``state``: log p(s); ``action``: log p(a | s); ``transition``:
     log p(s', r | s, a)) fell below its own threshold in ``factor_thresholds``.
     """
@@ -46,7 +44,7 @@ class ModelEnv:
     def __init__(self, world: WorldModel, start_states: Tensor, threshold: float = float("-inf"),
                  max_steps: int | None = None, device: torch.device | str = "cpu", cut: str = "terminal",
                  score: str = "tuple", factor_thresholds: dict[str, float] | None = None,
-                 compile: bool = False, fused: bool = False) -> None:
+                 step: str = "auto") -> None:
         if cut not in OOD_CUTS or score not in OOD_SCORES:
             raise ValueError(f"cut must be one of {OOD_CUTS} and score one of {OOD_SCORES}")
         self.world = world.to(device).eval()
@@ -63,13 +61,11 @@ class ModelEnv:
         self.max_steps = int(max_steps or world.facts["max_steps"])
         self.state = torch.zeros(0, self.obs_dim, device=device)
         self.generator = torch.Generator(device=self.device)
-        #: the prediction, compiled per padded batch size with ``compile=True`` (:mod:`mood_cli.models.compiled`)
-        self.predict = RowCompiled(self._predict) if compile else self._predict
-        if fused:
-            if self.device.type != "cpu":
-                raise MoodError(f"--fused runs the world's step on the CPU, not {self.device}: drop --fused")
-            self._torch_predict, self._fused = self.predict, FusedFlowStep(self.world)
-            self.predict = self._predict_fused
+        #: the step kind that runs, and why (:func:`~mood_cli.models.steps.choose_step`)
+        self.step_choice = choose_step(self.world, step, self.device)
+        #: ``(s, a, *drawn) -> (s', r, log_p, factors, usable, terminated)``, each row its own (so rows of
+        #: several envs can share one call), without side effects
+        self.predict = world_predictor(self.world, self.step_choice)
 
     @property
     def cut_counts(self) -> dict[str, int]:
@@ -112,18 +108,6 @@ class ModelEnv:
         r = torch.where(bad, torch.zeros_like(r), r)
         self.state[idx] = nxt
         return StepResult(obs=nxt, reward=r, terminated=done, truncated=ood, ood=ood, log_p=logp)
-
-    def _predict(self, s: Tensor, a: Tensor, *drawn: Tensor) -> tuple[Tensor | None, ...]:
-        """The world's answer for a batch of rows, without side effects: ``(s', r, log_p, factors, usable,
-        terminated)``, each row its own (so rows of several envs can share one call)."""
-        nxt, r, logp, factors = self.world.predict_drawn(s, a, drawn)
-        return nxt, r, logp, factors, usable(nxt, r), self.world.terminated(nxt)
-
-    def _predict_fused(self, s: Tensor, a: Tensor, *drawn: Tensor) -> tuple[Tensor | None, ...]:
-        """:meth:`_predict` through the numba kernels for small batches, the torch step above."""
-        if len(s) > FUSED_MAX_ROWS:
-            return self._torch_predict(s, a, *drawn)
-        return self._fused.step(s, a)
 
 
 @torch.no_grad()
