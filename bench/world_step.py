@@ -1,17 +1,17 @@
 """World-model steps per second, batched, against the real MuJoCo env's steps per second.
 
-    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 64 256 1024] [--kinds MOOD-CRL ...]
-        [--compile] [--fused]
+    python bench/world_step.py [--envs Walker2d-v5 ...] [--batches 1 10 64 1024] [--kinds MOOD-CRL ...]
+        [--steps auto eager fused compiled]
 
 Prints one table per env: steps/s of each model kind at each batch size and its ratio to the real env
 stepped with random actions (one env, gymnasium's own wrappers). Each ratio is paired: the model and the
 real env are timed in turn, 5 times for at least 0.2 s each, and the ratio is the median of the 5 pairs'
 ratios, since this VM's speed drifts by up to a third within a minute.
-With ``--compile`` each kind also gets a row for its step through ``torch.compile``
-(:mod:`mood_cli.models.compiled`, rows padded to a power of two; compile time not counted), and
-the largest difference from the eager step's next states and log-likelihoods. With ``--fused`` the flow
-worlds also get a row for ``train-policy --fused``'s step (:mod:`mood_cli.models.fused`: numba kernels up
-to ``FUSED_MAX_ROWS`` rows, the eager step above; compile time not counted), with the same difference.
+Each world is stepped as ``train-policy`` steps it (:func:`mood_cli.models.steps.world_predictor`, the
+prediction and the step's checks), by default with the default step, ``auto``: what a user gets with no
+flags. ``--steps`` times other kinds too (a row each, ``MOOD-CRL eager``, ...; a kind that cannot step a world,
+``fused`` for MLP or MOPO, is skipped), with the largest difference of each from the eager step's next states
+and log-likelihoods (compile time not counted).
 """
 
 from __future__ import annotations
@@ -27,9 +27,10 @@ from typing import TypeVar
 import torch
 from common import best_of, build_worlds, calls_for, machine, seconds_per_call
 
+from mood_cli.core.errors import MoodError
 from mood_cli.envs.real import make_env
-from mood_cli.models.compiled import RowCompiled
-from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep
+from mood_cli.models.fused import FUSED_MAX_ROWS
+from mood_cli.models.steps import STEP_KINDS, choose_step, world_predictor
 
 T = TypeVar("T")
 ROUNDS = 5  # paired readings of each model and batch
@@ -70,10 +71,15 @@ def around_real_env(env_id: str, work: Callable[[], T]) -> tuple[float, float, f
 
 
 def batch(world, starts: torch.Tensor, b: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """``b`` seeded start states and uniform random actions."""
+    """``b`` seeded start states and uniform random actions, on the world's device."""
     s = starts[torch.randint(len(starts), (b,), generator=torch.Generator().manual_seed(0))]
     a = torch.rand(b, world.act_dim, generator=torch.Generator().manual_seed(1)) * 2 - 1
-    return s, a
+    return s.to(world.rule.dims.device), a.to(world.rule.dims.device)
+
+
+def seeded(world) -> None:
+    """Reset a sampling world's generator (MOPO's), on its device."""
+    world.generator = torch.Generator(device=world.rule.dims.device).manual_seed(0)
 
 
 def paired_rates(real: Callable[[], None], step: Callable, world, starts: torch.Tensor, b: int,
@@ -84,9 +90,10 @@ def paired_rates(real: Callable[[], None], step: Callable, world, starts: torch.
     a minute (and drops after minutes of matrix products), so a ratio is only as good as its two readings
     are close in time."""
     s, a = batch(world, starts, b)
-    world.generator = torch.Generator().manual_seed(0)
+    seeded(world)
+    cuda = s.is_cuda
     with torch.inference_mode():
-        model = lambda: step(s, a)  # noqa: E731
+        model = (lambda: (step(s, a), torch.cuda.synchronize())) if cuda else (lambda: step(s, a))  # noqa: E731
         model()
         n_model, n_real = calls_for(model, seconds), calls_for(real, seconds)
         pairs = [(b / seconds_per_call(model, n_model), 1 / seconds_per_call(real, n_real)) for _ in range(rounds)]
@@ -94,38 +101,31 @@ def paired_rates(real: Callable[[], None], step: Callable, world, starts: torch.
             statistics.median(m / r for m, r in pairs))
 
 
-def compiled_step(world) -> Callable:
-    """What ``train-policy --compile`` compiles (``ModelEnv``): the prediction from the step's random numbers,
-    drawn outside the graph (MOPO's generator cannot be traced), and the termination rule."""
-
-    def predict(s: torch.Tensor, a: torch.Tensor, *drawn: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        nxt, r, logp, _ = world.predict_drawn(s, a, drawn)
-        return nxt, r, world.terminated(nxt), logp
-
-    compiled = RowCompiled(predict)
-    return lambda s, a: compiled(s, a, *world.draw(len(s), world.generator))
-
-
-def fused_step(world) -> Callable:
-    """``world.step`` with the prediction of :class:`FusedFlowStep` up to ``FUSED_MAX_ROWS`` rows."""
-    fused = FusedFlowStep(world)
-    fused.warm_up()
+def world_step(world, kind: str, device: str = "cpu") -> Callable | None:
+    """``(s, a) -> (s', r, done, log p)`` of ``world`` as ``train-policy --step kind`` runs it (the prediction
+    from the step's random numbers, drawn outside a compiled graph), or None where ``kind`` cannot step it."""
+    try:
+        choice = choose_step(world, kind, device)
+    except MoodError:
+        return None
+    if choice.fused is not None:
+        choice.fused.warm_up()
+    predict = world_predictor(world, choice)
 
     def step(s: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        if len(s) > FUSED_MAX_ROWS:
-            return world.step(s, a)
-        nxt, r, logp, _, _, done = fused.step(s, a)
+        nxt, r, logp, _, _, done = predict(s, a, *world.draw(len(s), world.generator))
         return nxt, r, done, logp
 
+    step.kind = choice.kind
     return step
 
 
 def step_error(world, starts: torch.Tensor, step: Callable, b: int) -> float:
     s, a = batch(world, starts, b)
     with torch.inference_mode():
-        world.generator = torch.Generator().manual_seed(0)
+        seeded(world)
         eager = world.step(s, a)
-        world.generator = torch.Generator().manual_seed(0)
+        seeded(world)
         comp = step(s, a)
     return max(float((eager[i] - comp[i]).abs().max()) for i in (0, 3) if torch.isfinite(eager[i]).all())
 
@@ -134,14 +134,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--envs", nargs="+", default=["InvertedPendulum-v5", "Hopper-v5", "Walker2d-v5",
                                                     "HalfCheetah-v5"])
-    ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 256, 1024])
+    ap.add_argument("--batches", nargs="+", type=int, default=[1, 10, 64, 1024])
     kinds = ["MOOD-CRL", "MOOD-RL", "MLP", "MOPO"]
     ap.add_argument("--kinds", nargs="+", default=kinds, choices=kinds, help="world kinds to time")
     ap.add_argument("--workdir", default=None)
-    ap.add_argument("--compile", action="store_true", help="also time each world's step through torch.compile")
-    ap.add_argument("--fused", action="store_true", help="also time the flow worlds' step through numba kernels")
+    ap.add_argument("--steps", nargs="+", default=["auto"], choices=STEP_KINDS,
+                    help="step kinds to time (default: auto, the default step of train-policy and mood/World-v0)")
+    ap.add_argument("--device", default="cpu", help="where the worlds step: cpu or cuda (the real env is on the CPU)")
     args = ap.parse_args()
-    print(f"machine: {machine()}")
+    print(f"machine: {machine()}; worlds on {args.device}"
+          + (f" ({torch.cuda.get_device_name()})" if args.device.startswith("cuda") else ""))
     work = Path(args.workdir or tempfile.mkdtemp(prefix="mood-bench-"))
     for env_id in args.envs:
         worlds = build_worlds(env_id, work / env_id, kinds=args.kinds)
@@ -150,23 +152,23 @@ def main() -> None:
         errors: dict[str, float] = {}
         rates: dict[str, list[tuple[float, float, float]]] = {}
         for kind, (world, starts) in worlds.items():
-            steps = {kind: world.step}
-            if args.compile:
-                steps[f"{kind} compiled"] = compiled_step(world)
-            if args.fused and kind.startswith("MOOD"):
-                steps[f"{kind} fused"] = fused_step(world)
-            for name, step in steps.items():
+            world.to(args.device)
+            for k in args.steps:
+                step = world_step(world, k, args.device)
+                if step is None:
+                    continue
+                name = f"{kind} {k}" + (f" ({step.kind})" if k == "auto" else "")
                 rates[name] = [paired_rates(real, step, world, starts, b) for b in args.batches]
-                if name != kind:
+                if step.kind != "eager":
                     small = [b for b in args.batches if b <= FUSED_MAX_ROWS] or args.batches
                     errors[name] = max(step_error(world, starts, step, b) for b in (max(small), max(args.batches)))
         reals = [r for row in rates.values() for _, r, _ in row]
         print(f"\n{env_id}: real env {statistics.median(reals):,.0f} steps/s (random actions, 1 env; median of "
               f"the readings paired with the models', {min(reals):,.0f}-{max(reals):,.0f}); a ratio is the "
               f"median of its {ROUNDS} pairs")
-        print(f"{'model':19s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
+        print(f"{'model':24s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
         for kind, row in rates.items():
-            print(f"{kind:19s} " + " ".join(f"{f'{m:,.0f} ({x:6.2f}x)':>22s}" for m, _, x in row))
+            print(f"{kind:24s} " + " ".join(f"{f'{m:,.0f} ({x:6.2f}x)':>22s}" for m, _, x in row))
         for kind, err in errors.items():
             print(f"{kind}: largest |difference| from the eager step (s' and log p) {err:.1e}")
 

@@ -109,7 +109,7 @@ $(E)/models/world-mlp-%.pt: $(E)/%.h5 $(E)/low.h5 $(E)/medium.h5
 $(E)/models/world-mopo-%.pt: $(E)/%.h5 $(E)/low.h5 $(E)/medium.h5
 	$(MOOD) fit-mapper $< --kind mopo --mopo-penalty $(MOPO_PENALTY) $(MAPPER_ARGS)
 $(POLICY): $(E)/models/world-$(WORLD)-$(QUALITY).pt
-	$(MOOD) train-policy --world $< --algo $(ALGO) --episodes $(EPISODES) --setting $(SETTING) $(OOD) --eval-every $(EVAL_EVERY) --eval-episodes $(EVAL_EPISODES) --resume -q $(SEED_ARGS)
+	$(MOOD) train-policy --world $< --algo $(ALGO) --episodes $(EPISODES) --setting $(SETTING) $(OOD) --eval-every $(EVAL_EVERY) --eval-episodes $(EVAL_EPISODES) --step $(WORLD_STEP) --resume -q $(SEED_ARGS)
 # the other seeds' policies come from the same process as the first's
 $(filter-out $(POLICY),$(POLICIES)): $(POLICY)
 	@test -f $@ || { echo "$@ is missing: delete $(POLICY) and rerun make" >&2; exit 2; }

@@ -174,11 +174,11 @@ def test_every_algorithm_hyper_parameter_is_an_option_of_train_policy():
     (["train-policy", "--env", "InvertedPendulum-v5", "--algo", "reinforce", "--ppo-clip", "0.1"],
      ["--ppo-clip applies to --algo ppo only"]),
     (["train-policy", "--env", "InvertedPendulum-v5", "--algo", "ppo", "--max-steps", "30"],
-     ["--max-steps and --compile apply to training in a --world"]),
-    (["train-policy", "--env", "InvertedPendulum-v5", "--algo", "ppo", "--compile"],
-     ["--compile apply to training in a --world"]),
+     ["--max-steps and --step apply to training in a --world"]),
+    (["train-policy", "--env", "InvertedPendulum-v5", "--algo", "ppo", "--step", "eager"],
+     ["--step apply to training in a --world"]),
     (["train-policy", "--env", "InvertedPendulum-v5", "--algo", "ppo", "--fused"],
-     ["--fused runs the step of a --world model"]),
+     ["--step apply to training in a --world"]),
     (["train-policy", "--env", "InvertedPendulum-v5", "--hidden", "64,x"], ["comma-separated integers"]),
 ])
 def test_an_option_that_does_not_apply_is_one_error_line(args, needles, tmp_path):
@@ -289,3 +289,19 @@ def test_tensorboard_without_the_package_is_one_error_line(ip_world, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "mood_cli", "train-policy", "--world", str(ip_world), "--episodes",
                            "2", "--tensorboard", "-o", str(out)], capture_output=True, text=True, env=env, timeout=300)
     assert_clean_error(proc, "--tensorboard needs the tensorboard package", out=out)
+
+
+def test_version_and_the_versions_record():
+    """`mood --version` prints the package version without importing torch; with -v, the record provenance writes."""
+    from mood_cli import __version__
+
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "mood_cli", "--version"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"mood {__version__}", proc.stdout
+    assert not re.search(r"\|\s+torch$", proc.stderr, re.M), "mood --version imported torch"
+    proc = mood("--version", "-v")
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(ln.split(": ", 1) for ln in proc.stdout.splitlines()[1:])
+    from mood_cli.core.artifacts import versions
+
+    assert set(lines) == set(versions()) and lines["mood"] == __version__ and lines["numba"] != "none"

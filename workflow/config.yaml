@@ -55,6 +55,8 @@ env_specs:
 #   ood_score: c compares with the tuple's log p (tuple) or with log p(s', r | s, a) (transition; given to the
 #     flow worlds, MOOD-CRL and MOOD-RL, only).
 #   mopo_penalty: MOPO's reward penalty lambda; optidice_alpha: OptiDICE's divergence weight alpha.
+#   world_step: `train-policy --step` and `eval-model --step` (auto: the fused kernels for flow worlds on the CPU;
+#     eager: torch, what the paper and fast presets' archived runs used, kept so that they rerun as they ran).
 presets:
   paper:
     collect_episodes: 3000
@@ -78,6 +80,7 @@ presets:
     ood_score: tuple
     mopo_penalty: 1.0
     optidice_alpha: 0.1
+    world_step: eager
   # The paper's data, each split capped at 100,000 transitions (only HalfCheetah's and Walker2d's are larger);
   # at 600 PPO episodes Online PPO had not learned InvertedPendulum (39), hence 1500.
   fast:
@@ -102,6 +105,31 @@ presets:
     ood_score: tuple
     mopo_penalty: 1.0
     optidice_alpha: 0.1
+    world_step: eager
+  # fast with the default world step (auto): the same budgets and method options.
+  fast-v2:
+    collect_episodes: 3000
+    low_episodes: null
+    medium_episodes: null
+    max_rows: 100000
+    flow_epochs: 100
+    mapper_epochs: 50
+    reinforce_episodes: 1000
+    ppo_episodes: 1500
+    optidice_episodes: 600
+    evaluate_episodes: 20
+    eval_every: 100
+    eval_episodes: 20
+    eval_model_horizons: "1,5,10,25,50"
+    eval_model_starts: 500
+    flow_target: delta
+    mlp_target: delta
+    logp_quantile: 0.01
+    ood_cut: terminal
+    ood_score: tuple
+    mopo_penalty: 1.0
+    optidice_alpha: 0.1
+    world_step: auto
   # Seconds per stage, for tests of the workflow itself: its returns mean nothing.
   tiny:
     collect_episodes: 150
@@ -125,6 +153,7 @@ presets:
     ood_score: tuple
     mopo_penalty: 1.0
     optidice_alpha: 0.1
+    world_step: auto
 
 # --- per-rule resources: memory (MB) and, for cluster executors, the time limit (minutes) ---------------------
 # Estimates for the paper preset's largest env, from its data sizes (HalfCheetah: 3,000,000 collected

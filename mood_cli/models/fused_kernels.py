@@ -35,7 +35,7 @@ def _linear(x, wt, b, out):  # pragma: no cover - compiled
     """``out = x @ wt + b``, each output summed over the inputs in order.
 
     Eight inputs a sweep over the outputs, so each output is loaded and stored once for eight products
-    (11-18% faster kernels than one input a sweep, ``bench/world_step.py --fused``); the terms are still
+    (11-18% faster kernels than one input a sweep, ``bench/world_step.py --steps fused``); the terms are still
     added one by one in input order, so the result is bit for bit the plain loop's."""
     rows, inputs = x.shape
     outputs = wt.shape[1]
