@@ -35,7 +35,8 @@ Rows = dict[tuple[str, str, str, int], list[tuple[int, float]]]
 def collect_rows(root: Path, split: str, stat: str = "s_mae") -> Rows:
     """(env, direction, world, H) -> [(seed, s' error), ...] from every ``ENV/seedS/eval-Q/results.csv`` (or a
     workflow replicate's ``ENV/rS/eval-Q/results.csv``: replicate S collected its data with seed S); ``stat`` is
-    the column: ``s_mae`` (the mean over starts), ``s_median`` or ``s_p90``."""
+    the column: ``s_mae`` (the mean over starts), ``s_median``, ``s_p90`` or ``diverged`` (absent from files
+    written before it: NaN)."""
     out: Rows = defaultdict(list)
     for path in sorted(root.glob("*/*/eval-*/results.csv")):
         hit = DATA_SEED.fullmatch(path.parts[-3])
@@ -45,7 +46,8 @@ def collect_rows(root: Path, split: str, stat: str = "s_mae") -> Rows:
         with open(path, newline="") as f:
             for r in csv.DictReader(f):
                 if r["split"] == split and r["measure"] == "open_loop":
-                    out[(env, DIRECTIONS.get(q, q), r["world"], int(r["horizon"]))].append((seed, float(r[stat])))
+                    out[(env, DIRECTIONS.get(q, q), r["world"], int(r["horizon"]))].append(
+                        (seed, float(r.get(stat, "nan"))))
     return out
 
 
@@ -82,8 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("root", type=Path)
     ap.add_argument("--split", default="other", choices=("train", "other"))
     ap.add_argument("--horizons", default="1,5,10,25,50")
-    ap.add_argument("--stat", default="s_mae", choices=("s_mae", "s_median", "s_p90"),
-                    help="the per-start statistic: the mean (default), the median or the 90th percentile")
+    ap.add_argument("--stat", default="s_mae", choices=("s_mae", "s_median", "s_p90", "diverged"),
+                    help="the per-start statistic: the mean (default), the median, the 90th percentile, or the "
+                         "share of starts diverged (eval-model --diverged)")
     ap.add_argument("--factors", nargs="+", help="flow world checkpoints; ROOT is then a data set")
     args = ap.parse_args(argv)
     if args.factors:
@@ -100,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     for env, direction in groups:
         worlds = list(dict.fromkeys(w for e, d, w, _ in rows if (e, d) == (env, direction)))
         seeds = sorted({s for (e, d, _, _), v in rows.items() if (e, d) == (env, direction) for s, _ in v})
-        what = {"s_mae": "MAE", "s_median": "median error", "s_p90": "90th-percentile error"}[args.stat]
+        what = {"s_mae": "MAE", "s_median": "median error", "s_p90": "90th-percentile error",
+                "diverged": "share of starts diverged"}[args.stat]
         print(f"\n{env}, {direction}, {args.split} split, data seeds {', '.join(map(str, seeds))}: open-loop {what} "
               "of s' at step H over the starts, mean (min-max) over seeds\n")
         print("| world | " + " | ".join(f"H={h}" for h in horizons) + " |")

@@ -62,6 +62,15 @@ def test_open_loop_error_replays_the_data_s_actions_from_its_state(setup):
     assert e["s_median"] == pytest.approx(np.median(per_start), rel=1e-6)
     assert e["s_p90"] == pytest.approx(np.quantile(per_start, 0.9), rel=1e-6)
     assert e["r_mae"] == pytest.approx((r - torch.as_tensor(data.rewards[pick + 2])).abs().mean().item(), rel=1e-6)
+    # diverged: the share of starts with an error above k standard deviations in some dimension
+    err = (s - torch.as_tensor(data.next_observations[pick + 2])).abs()
+    sigma = torch.as_tensor(data.next_observations.std(0))
+    for k in (0.01, 0.5, 1e6):
+        share = ((err / sigma).amax(1) > k).float().mean().item()
+        assert open_loop_errors(world, data, 3, 20, 0, torch.device("cpu"), diverged=k)["diverged"] == pytest.approx(
+            share, abs=1e-6)
+    assert open_loop_errors(world, data, 3, 20, 0, torch.device("cpu"), diverged=1e6)["diverged"] == 0
+    assert open_loop_errors(world, data, 3, 20, 0, torch.device("cpu"), diverged=1e-9)["diverged"] == 1
 
 
 def test_eval_model_writes_tables_plot_json_and_a_run_folder(setup):

@@ -357,6 +357,9 @@ class EvalModelConfig:
                                                      "flags": ("--json",), "path": True})
     device: str = field(default="auto", metadata={"help": DEVICE_HELP})
     step: str = field(default="auto", metadata={"help": STEP_HELP})
+    diverged: float = field(default=10.0, metadata={
+        "help": "A start counts as diverged when its H-step error in some state dimension exceeds this many "
+                "standard deviations of that dimension in the training split."})
 
 
 STAGE_CONFIGS: dict[str, type] = {

@@ -15,7 +15,10 @@ For each world and each split (``data``: the training split; ``other``: the out-
   A non-finite or exploded prediction is replaced as a ``ModelEnv`` does (``s' = s``, ``r = 0``) and counted
   in ``unusable``. Beside that mean, the median and the 90th percentile over the starts of each start's
   error :math:`e_t = \mathrm{mean}_i |\hat s_H - s'_{t+H-1}|_i` (``s_median``, ``s_p90``): a few diverging
-  rollouts can carry a mean that says little about the typical one.
+  rollouts can carry a mean that says little about the typical one. ``diverged`` is the share of starts whose
+  error in some state dimension exceeds ``--diverged`` (default 10) standard deviations of that dimension's
+  next state in the training split, :math:`\max_i |\hat s_{H,i} - s'_{t+H-1,i}| / \sigma_i > k`: the rollouts
+  that left the data, however few.
 
 Writes ``results.md``, ``results.csv`` (one row per world, split and horizon) and ``results.png`` (error
 against H, one line per world, one panel per split) into the output folder, with a run folder beside it.
@@ -46,7 +49,7 @@ from mood_cli.stages.configs import EvalModelConfig, parse_world_spec
 from mood_cli.stages.fit_mapper import one_step_errors
 
 __all__ = ["EvalModelConfig", "EvalModelResult", "consecutive_run", "open_loop_errors", "run_eval_model",
-           "world_label"]
+           "world_label", "next_state_spread"]
 
 
 @dataclass
@@ -87,15 +90,18 @@ def consecutive_run(data: TransitionData) -> np.ndarray:
 @torch.no_grad()
 def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, starts: int, seed: int,
                      device: torch.device, run: np.ndarray | None = None,
-                     predict: Callable[[Tensor, Tensor], tuple[Tensor, Tensor]] | None = None) -> dict[str, float]:
+                     predict: Callable[[Tensor, Tensor], tuple[Tensor, Tensor]] | None = None,
+                     spread: Tensor | None = None, diverged: float = 10.0) -> dict[str, float]:
     """The open-loop ``horizon``-step error from up to ``starts`` seeded start rows (see the module);
-    ``predict(s, a) -> (s', r)`` is the world's point prediction as its step runs (default: eager)."""
+    ``predict(s, a) -> (s', r)`` is the world's point prediction as its step runs (default: eager), ``spread``
+    the per-dimension standard deviation a start's error is measured against (default: ``data``'s next
+    states), ``diverged`` the multiple of it beyond which a start counts as diverged."""
     run = consecutive_run(data) if run is None else run
     predict = predict or point_predictor(world, choose_step(world, "eager"))
     ok = np.flatnonzero(run >= horizon)
     if len(ok) == 0:
         return {"starts": 0, "s_mae": float("nan"), "r_mae": float("nan"), "unusable": float("nan"),
-                "s_median": float("nan"), "s_p90": float("nan")}
+                "s_median": float("nan"), "s_p90": float("nan"), "diverged": float("nan")}
     rng = np.random.default_rng(seed)
     pick = np.sort(rng.choice(ok, size=min(starts, len(ok)), replace=False))
     s = torch.as_tensor(data.observations[pick], device=device)  # only the start rows go to the device
@@ -111,9 +117,17 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
     r_true = torch.as_tensor(data.rewards[last], device=device)
     err = (s - s_true).abs()
     per_start = err.mean(1).double().cpu().numpy()
+    spread = next_state_spread(data) if spread is None else spread
+    off = (err / spread.to(err.device)).amax(1) > diverged
     return {"starts": len(pick), "s_mae": err.mean().item(), "r_mae": (r - r_true).abs().mean().item(),
             "unusable": unusable.float().mean().item(), "s_median": float(np.median(per_start)),
-            "s_p90": float(np.quantile(per_start, 0.9))}
+            "s_p90": float(np.quantile(per_start, 0.9)), "diverged": off.float().mean().item()}
+
+
+def next_state_spread(data: TransitionData) -> Tensor:
+    """Per-dimension standard deviation of a split's next states (at least 1e-6: a constant dimension)."""
+    return torch.as_tensor(np.asarray(data.next_observations, dtype=np.float64).std(0), dtype=torch.float32
+                           ).clamp_min(1e-6)
 
 
 def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
@@ -121,6 +135,8 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
         raise MoodError("give at least one world checkpoint (e.g. mood eval-model world.pt --data low.h5 ...)")
     if not cfg.horizons or min(cfg.horizons) < 1 or cfg.starts < 1 or cfg.rows < 1:
         raise MoodError("--horizons, --starts and --rows must be positive integers")
+    if not cfg.diverged > 0:
+        raise MoodError(f"--diverged must be a positive multiple of the spread, got {cfg.diverged}")
     specs = [parse_world_spec(w) for w in cfg.worlds]
     labels = [label for label, _ in specs]
     if len(set(labels)) != len(labels):
@@ -146,7 +162,8 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
                         f"steps in {cfg.data} and {cfg.other} (longest {longest}): lower --horizons, or evaluate on "
                         "whole episodes (`mood split --episodes A:B` without --max-rows)")
     run = StageRun(out, asdict(cfg))
-    run.open({"horizons_used": list(horizons)})
+    spread = next_state_spread(splits["train"])
+    run.open({"horizons_used": list(horizons), "next_state_spread": spread.tolist()})
     notes = []
     if horizons != tuple(cfg.horizons):
         dropped = ", ".join(str(h) for h in cfg.horizons if h not in horizons)
@@ -154,8 +171,8 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
                      f"that long (longest {longest})")
         run.log(notes[-1])
     rows = [row for label, _path, blob in blobs
-            for row in _measure(cfg, horizons, label, blob, splits, runs, device, run)]
-    md = _markdown(rows, horizons)
+            for row in _measure(cfg, horizons, label, blob, splits, runs, spread, device, run)]
+    md = _markdown(rows, horizons, cfg.diverged)
     out.mkdir(parents=True, exist_ok=True)
     paths = out / "results.md", out / "results.csv", out / "results.png"
     with atomic_write(paths[0]) as tmp:
@@ -175,8 +192,8 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
 
 
 def _measure(cfg: EvalModelConfig, horizons: tuple[int, ...], label: str, blob: dict[str, Any],
-             splits: dict[str, TransitionData], runs: dict[str, np.ndarray], device: torch.device,
-             run: StageRun) -> list[dict[str, Any]]:
+             splits: dict[str, TransitionData], runs: dict[str, np.ndarray], spread: Tensor,
+             device: torch.device, run: StageRun) -> list[dict[str, Any]]:
     """One world's rows: the one-step MAE and the open-loop error at each horizon, per split."""
     world = world_from_checkpoint(blob).to(device).eval()
     kind = world_label(blob)
@@ -189,16 +206,18 @@ def _measure(cfg: EvalModelConfig, horizons: tuple[int, ...], label: str, blob: 
         rows.append({"world": label, "kind": kind, "split": name, "measure": "one_step", "horizon": 1,
                      "starts": one["rows"], "s_mae": one["s_next_mae"], "r_mae": one["reward_mae"],
                      "unusable": 1 - one["finite_fraction"], "s_median": float("nan"), "s_p90": float("nan"),
-                     "step": "eager"})
+                     "diverged": float("nan"), "step": "eager"})
         for h in horizons:
-            e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name], predict)
+            e = open_loop_errors(world, d, h, cfg.starts, cfg.seed, device, runs[name], predict, spread,
+                                 cfg.diverged)
             rows.append({"world": label, "kind": kind, "split": name, "measure": "open_loop", "horizon": h, **e,
                          "step": choice.kind})
-            run.log(f"{label} {name} H={h}: s' {e['s_mae']:.5g} r {e['r_mae']:.5g} ({e['starts']} starts)")
+            run.log(f"{label} {name} H={h}: s' {e['s_mae']:.5g} r {e['r_mae']:.5g} diverged {e['diverged']:.3g} "
+                    f"({e['starts']} starts)")
     return rows
 
 
-def _markdown(rows: list[dict[str, Any]], horizons: tuple[int, ...]) -> str:
+def _markdown(rows: list[dict[str, Any]], horizons: tuple[int, ...], diverged: float) -> str:
     md = io.StringIO()
     md.write("Mean absolute error of s' (per dimension) and r; one-step over the split's rows, H-step open loop "
              "from the data's state replaying the data's actions\n\n")
@@ -216,6 +235,12 @@ def _markdown(rows: list[dict[str, Any]], horizons: tuple[int, ...]) -> str:
     for world, split in dict.fromkeys((r["world"], r["split"]) for r in rows):
         cells = [f"{e['s_median']:.4g} / {e['s_p90']:.4g}"
                  for e in (keyed[(world, split, "open_loop", h)] for h in horizons)]
+        md.write(f"| {world} | {split} | {' | '.join(cells)} |\n")
+    md.write(f"\nShare of starts diverged (an H-step error above {diverged:g} training-split standard deviations in "
+             "some state dimension)\n\n")
+    md.write(f"| world | split | {head} |\n|---|---|{'---|' * len(horizons)}\n")
+    for world, split in dict.fromkeys((r["world"], r["split"]) for r in rows):
+        cells = [f"{keyed[(world, split, 'open_loop', h)]['diverged']:.1%}" for h in horizons]
         md.write(f"| {world} | {split} | {' | '.join(cells)} |\n")
     return md.getvalue()
 
