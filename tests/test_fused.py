@@ -63,16 +63,23 @@ def test_the_check_kernel_flags_what_usable_and_the_termination_rule_flag():
     infinite predictions, at and beside each bound."""
     from mood_cli.envs.specs import TerminationRule
     from mood_cli.models import fused_kernels
-    from mood_cli.models.worlds.base import EXPLODED, usable
+    from mood_cli.models.worlds.base import EXPLODED, StateBox, usable
 
     rule = TerminationRule([{"dims": [0], "low": 0.8, "high": 2.0}, {"dims": [1, 2], "low": -1.0, "high": 1.0}])
     nxt = torch.tensor([[1.0, 0.0, 0.0], [0.8, -1.0, 1.0], [0.79, 0.0, 0.0], [1.0, 0.0, 1.01], [2.0, 2e6, 0.0],
                         [1.0, math.nan, 0.0], [1.0, 0.0, -math.inf], [1.5, 0.5, 0.5], [1.0, 0.0, 0.0]])
     r = torch.tensor([0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, 3e6])
+    empty = np.zeros(0, np.float32)
     ok, done = fused_kernels.check(nxt.numpy(), r.numpy(), rule.dims.numpy(), rule.low.numpy(),
-                                   rule.high.numpy(), np.float32(EXPLODED))
+                                   rule.high.numpy(), np.float32(EXPLODED), empty, empty)
     assert ok.tolist() == usable(nxt, r).tolist() == [True, True, True, True, False, False, False, False, False]
     assert done.tolist() == rule(nxt).tolist() == [False, False, True, True, True, True, True, False, False]
+    # a support box: a row with a dimension outside it is not ok (bounds inclusive), as StateBox.inside says
+    box = StateBox(torch.tensor([0.8, -1.0, -1.0]), torch.tensor([1.5, 1.0, 1.0]), 0.0)
+    ok, _ = fused_kernels.check(nxt.numpy(), r.numpy(), rule.dims.numpy(), rule.low.numpy(), rule.high.numpy(),
+                                np.float32(EXPLODED), box.low.numpy(), box.high.numpy())
+    assert ok.tolist() == (usable(nxt, r) & box.inside(nxt)).tolist() == [True, True, False, False, False, False,
+                                                                          False, False, False]
 
 
 @needs_numba

@@ -64,7 +64,7 @@ class FusedFlowStep:
                             f"world is {world.kind!r}{'' if flow is None else ' without one'}")
         from mood_cli.models.worlds.flow import FlowWorld
 
-        overridden = [m for m in ("predict", "predict_factors", "predict_drawn", "terminated")
+        overridden = [m for m in ("predict", "predict_factors", "predict_drawn", "terminated", "usable")
                       if getattr(type(world), m) is not getattr(FlowWorld, m)]
         if overridden:  # the kernels compute FlowWorld's own step, not a subclass's
             raise MoodError(f"the fused kernels compute the flow world's own step, and {type(world).__name__} "
@@ -98,8 +98,10 @@ class FusedFlowStep:
                 layout.append(rows)
             self.params = torch.cat(chunks).float().contiguous().cpu().numpy()
             self.layout = np.asarray(layout, dtype=np.int64)
-            rule = world.rule
+            rule, box = world.rule, world.box
             self.rule = (rule.dims.cpu().numpy(), rule.low.cpu().numpy(), rule.high.cpu().numpy())
+            empty = np.zeros(0, np.float32)
+            self.box = (empty, empty) if box is None else (box.low.cpu().numpy(), box.high.cpu().numpy())
             self.termination_model = world.termination_model  # a learned rule runs in torch after the kernels
             self.mean = flow.mean.detach().float().cpu().numpy().copy()
             self.std = flow.std.detach().float().cpu().numpy().copy()
@@ -121,9 +123,9 @@ class FusedFlowStep:
 
     def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, ...]:
         """:meth:`__call__` with the checks a world step makes of its prediction, from a third kernel:
-        ``(s', r, log p, factors, ok, done)`` as ``usable(s', r)`` and ``world.terminated(s')`` give them."""
+        ``(s', r, log p, factors, ok, done)`` as ``world.usable(s', r)`` and ``world.terminated(s')`` give them."""
         nxt, r, logp, factors = self(s, a)
-        ok, done = self.kernels.check(nxt.numpy(), r.numpy(), *self.rule, np.float32(EXPLODED))
+        ok, done = self.kernels.check(nxt.numpy(), r.numpy(), *self.rule, np.float32(EXPLODED), *self.box)
         done = torch.from_numpy(done)
         if self.termination_model is not None:
             done |= self.termination_model.terminated(nxt)

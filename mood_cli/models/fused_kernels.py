@@ -170,13 +170,15 @@ def decode(u, shifts, log_scales, params, layout, code, mean, std, n, m, passes,
 
 
 @numba.njit(cache=True)
-def check(nxt, reward, dims, low, high, exploded):  # pragma: no cover - compiled
+def check(nxt, reward, dims, low, high, exploded, box_low, box_high):  # pragma: no cover - compiled
     """The step's safety net and the env's termination rule on its prediction: ``(ok, done)`` (rows,) bool.
 
-    ``ok``: every ``|s'_j|`` and ``|r|`` at most ``exploded`` (false for NaN); ``done``: a non-finite ``s'``
-    or a bounded dimension ``dims[k]`` outside ``[low[k], high[k]]``, as
-    :class:`~mood_cli.envs.specs.TerminationRule` and :func:`~mood_cli.models.worlds.base.usable` compute them."""
+    ``ok``: every ``|s'_j|`` and ``|r|`` at most ``exploded`` (false for NaN) and, where ``box_low`` is not
+    empty, every ``s'_j`` within ``[box_low[j], box_high[j]]``; ``done``: a non-finite ``s'`` or a bounded
+    dimension ``dims[k]`` outside ``[low[k], high[k]]``, as :class:`~mood_cli.envs.specs.TerminationRule` and
+    :meth:`~mood_cli.models.worlds.base.WorldModel.usable` compute them."""
     rows, n = nxt.shape
+    boxed = box_low.shape[0] > 0
     ok = np.empty(rows, np.bool_)
     done = np.empty(rows, np.bool_)
     for r in range(rows):
@@ -184,6 +186,8 @@ def check(nxt, reward, dims, low, high, exploded):  # pragma: no cover - compile
         for j in range(n):
             v = nxt[r, j]
             good = good and abs(v) <= exploded
+            if boxed:
+                good = good and box_low[j] <= v <= box_high[j]
             term = term or not np.isfinite(v)
         for k in range(dims.shape[0]):
             v = nxt[r, dims[k]]

@@ -32,7 +32,7 @@ from torch import Tensor
 from mood_cli.core.errors import MoodError
 from mood_cli.models.compiled import RowCompiled
 from mood_cli.models.fused import FUSED_MAX_ROWS, FusedFlowStep, fused_available
-from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.models.worlds.base import WorldModel
 
 __all__ = ["STEP_KINDS", "StepChoice", "choose_step", "world_predictor", "point_predictor"]
 
@@ -98,7 +98,7 @@ def world_predictor(world: WorldModel, choice: StepChoice) -> Predictor:
 
     def eager(s: Tensor, a: Tensor, *drawn: Tensor) -> tuple[Tensor | None, ...]:
         nxt, r, logp, factors = world.predict_drawn(s, a, drawn)
-        return nxt, r, logp, factors, usable(nxt, r), world.terminated(nxt)
+        return nxt, r, logp, factors, world.usable(nxt, r), world.terminated(nxt)
 
     if choice.kind == "compiled":
         return RowCompiled(eager)

@@ -44,7 +44,7 @@ from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
 from mood_cli.models.steps import choose_step, point_predictor
 from mood_cli.models.worlds import check_world, world_from_checkpoint
-from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.models.worlds.base import WorldModel
 from mood_cli.stages.configs import EvalModelConfig, parse_world_spec
 from mood_cli.stages.fit_mapper import one_step_errors
 
@@ -108,7 +108,7 @@ def open_loop_errors(world: WorldModel, data: TransitionData, horizon: int, star
     unusable = torch.zeros(len(pick), dtype=torch.bool, device=device)
     for k in range(horizon):
         nxt, r = predict(s, torch.as_tensor(data.actions[pick + k], device=device))
-        good = usable(nxt, r)
+        good = world.usable(nxt, r)
         unusable |= ~good
         s = torch.where(good[:, None], nxt, s)
         r = torch.where(good, r, torch.zeros_like(r))

@@ -35,14 +35,14 @@ from mood_cli.envs.real import env_facts, resolve_env
 from mood_cli.models.flows import TupleFlow
 from mood_cli.models.layers import ACTIVATIONS
 from mood_cli.models.termination import TERMINATION_MODES, termination_rule
-from mood_cli.models.worlds.base import WorldModel, usable
+from mood_cli.models.worlds.base import StateBox, WorldModel
 from mood_cli.models.worlds.flow import FACTORS, FlowWorld, Mapper, factor_sums, perturbed
 from mood_cli.models.worlds.mlp import MLP_TARGETS, MLPWorld, mlp_targets
 from mood_cli.models.worlds.mopo import ARCHITECTURES, MopoWorld, fit_ensemble
 from mood_cli.stages.configs import FitMapperConfig
 
 __all__ = ["FitMapperConfig", "FitMapperResult", "run_fit_mapper", "one_step_errors", "format_errors",
-           "FACTOR_QUANTILE"]
+           "FACTOR_QUANTILE", "AUTO_BOX_MARGIN", "box_margin"]
 
 FACTOR_QUANTILE = 0.01  # each factor's own threshold, for the split of the cuts in train-policy's metrics
 
@@ -71,7 +71,7 @@ def one_step_errors(world: WorldModel, data: TransitionData, rows: int, device: 
     preds = [world.predict_mean(s[i:i + 8192], a[i:i + 8192]) for i in range(0, n, 8192)]
     p_s2 = torch.cat([p[0] for p in preds])
     p_r = torch.cat([p[1] for p in preds])
-    ok = usable(p_s2, p_r)  # finite and not exploded: the rows a ModelEnv keeps
+    ok = world.usable(p_s2, p_r)  # finite, not exploded, inside the world's box: the rows a ModelEnv keeps
     fin = ok.float().mean().item()
     p_s2, p_r = torch.where(ok[:, None], p_s2, s), torch.where(ok, p_r, torch.zeros_like(p_r))
     return {"s_next_mae": (p_s2 - s2).abs().mean().item(), "reward_mae": (p_r - r).abs().mean().item(),
@@ -101,6 +101,26 @@ def world_facts(data: TransitionData, cfg: FitMapperConfig, flow_env: str | None
     return facts
 
 
+#: ``--state-box auto``: each world kind's support-box margin (None: no box)
+AUTO_BOX_MARGIN: dict[str, float | None] = {"flow": None, "mlp": None, "mopo": None}
+
+
+def box_margin(cfg: FitMapperConfig) -> float | None:
+    """``--state-box`` as a margin (a fraction of the range), or None for no box."""
+    if cfg.state_box == "auto":
+        return AUTO_BOX_MARGIN[cfg.kind]
+    if cfg.state_box == "off":
+        return None
+    try:
+        margin = float(cfg.state_box)
+    except ValueError:
+        margin = float("nan")
+    if not margin >= 0 or margin == float("inf"):
+        raise MoodError(f"--state-box {cfg.state_box!r} is not auto, off or a margin >= 0 (a fraction of the data's "
+                        "range, e.g. 0.5)")
+    return margin
+
+
 def _check(cfg: FitMapperConfig) -> None:
     if cfg.kind not in BUILDERS:
         raise MoodError(f"unknown --kind '{cfg.kind}': choose one of {', '.join(BUILDERS)}")
@@ -114,6 +134,7 @@ def _check(cfg: FitMapperConfig) -> None:
         raise MoodError(f"--termination must be one of {', '.join(TERMINATION_MODES)} and --termination-epochs "
                         f"at least 1, got {cfg.termination!r} and {cfg.termination_epochs}")
     check_applicable(cfg)
+    box_margin(cfg)
     if cfg.activation not in ACTIVATIONS:
         raise MoodError(f"unknown --activation '{cfg.activation}': choose one of {', '.join(ACTIVATIONS)}")
 
@@ -134,6 +155,9 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
     clf, term = termination_rule(world.facts, data.next_observations, data.terminals, cfg.termination,
                                  cfg.termination_epochs, cfg.seed, device, run.log)
     world.rule_changed()
+    margin = box_margin(cfg)
+    if margin is not None:
+        world.box = StateBox.from_data(data.next_observations, margin).to(device)
     errors = {"train": one_step_errors(world, data, cfg.error_rows, device)}
     if test is not None:
         errors["test"] = one_step_errors(world, test, cfg.error_rows, device)
@@ -146,6 +170,7 @@ def run_fit_mapper(cfg: FitMapperConfig) -> FitMapperResult:
         "one_step_errors": errors,
         "data_sha256": prov["inputs"]["data"]["sha256"],
         "termination_model": clf,
+        "state_box": None if world.box is None else world.box.to_checkpoint(),
         **extra,
         "provenance": prov,
     }

@@ -18,7 +18,7 @@ from typing import Any
 from mood_cli.core.artifacts import load_checkpoint
 from mood_cli.core.errors import MoodError
 from mood_cli.models.termination import TerminationClassifier
-from mood_cli.models.worlds.base import WorldModel
+from mood_cli.models.worlds.base import StateBox, WorldModel
 from mood_cli.models.worlds.flow import FlowWorld
 from mood_cli.models.worlds.mlp import MLPWorld
 from mood_cli.models.worlds.mopo import MopoWorld
@@ -37,6 +37,8 @@ def world_from_checkpoint(blob: dict[str, Any]) -> WorldModel:
     world = WORLD_KINDS[kind].from_checkpoint(blob)
     if blob.get("termination_model") is not None:  # a rule learned from the data by fit-mapper
         world.termination_model = TerminationClassifier.from_checkpoint(blob["termination_model"])
+    if blob.get("state_box") is not None:  # fit-mapper --state-box: steps leaving it are cut
+        world.box = StateBox.from_checkpoint(blob["state_box"])
     return world
 
 

@@ -18,7 +18,7 @@ from mood_cli.envs.specs import TerminationRule
 from mood_cli.models.layers import standardization
 from mood_cli.models.termination import TerminationClassifier
 
-__all__ = ["WorldModel", "EXPLODED", "usable"]
+__all__ = ["WorldModel", "EXPLODED", "usable", "StateBox"]
 
 
 class WorldModel(nn.Module):
@@ -33,6 +33,7 @@ class WorldModel(nn.Module):
         self.obs_dim, self.act_dim = int(facts["obs_dim"]), int(facts["act_dim"])
         self.termination_model: TerminationClassifier | None = None  # a learned rule (world_from_checkpoint)
         self.rule = TerminationRule(self.facts.get("termination") or [])  # facts["termination"], as tensors
+        self.box: StateBox | None = None  # the support box of fit-mapper --state-box (world_from_checkpoint)
 
     def predict(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """(s', r, log_p) for a batch; log_p is +inf for models without a density."""
@@ -107,6 +108,12 @@ class WorldModel(nn.Module):
         nxt, r, logp = self.predict(s, a)
         return nxt, r, self.terminated(nxt), logp
 
+    def usable(self, nxt: Tensor, r: Tensor) -> Tensor:
+        """(B,) bool: the prediction is finite, not exploded and, where the world has a :class:`StateBox`,
+        inside it (a ModelEnv cuts any other step as out of distribution)."""
+        ok = usable(nxt, r)
+        return ok if self.box is None else ok & self.box.inside(nxt)
+
     def to_checkpoint(self) -> dict[str, Any]:
         raise NotImplementedError
 
@@ -121,3 +128,42 @@ def usable(nxt: Tensor, r: Tensor) -> Tensor:
     ``EXPLODED``, and squaring such values overflows float32 losses.
     """
     return (nxt.abs() <= EXPLODED).all(1) & (r.abs() <= EXPLODED)
+
+
+class StateBox(nn.Module):
+    r"""The support box of a world: the training split's range of next states, widened on each side by
+    ``margin`` times that range,
+
+    .. math:: \text{low}_i = \min_t s'_{t,i} - m\,(\max_t s'_{t,i} - \min_t s'_{t,i}), \qquad
+              \text{high}_i = \max_t s'_{t,i} + m\,(\max_t s'_{t,i} - \min_t s'_{t,i}).
+
+    A predicted next state outside it is no prediction the data supports: a flow's inverse off its data
+    can amplify a deviation many times over (``docs/model_accuracy.md``), so a ModelEnv step that leaves the
+    box is cut as out of distribution, as a step with ``log p < c`` is, and ``eval-model`` counts it unusable.
+    The bounds are float32 buffers that move with the world, not part of its state dict.
+    """
+
+    def __init__(self, low: Tensor, high: Tensor, margin: float) -> None:
+        super().__init__()
+        self.margin = float(margin)
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32), persistent=False)
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32), persistent=False)
+
+    @classmethod
+    def from_data(cls, next_obs: Any, margin: float) -> StateBox:
+        """The box of a split's next states (an array or tensor of shape (rows, |s|))."""
+        x = torch.as_tensor(next_obs, dtype=torch.float64)
+        lo, hi = x.amin(0), x.amax(0)
+        width = hi - lo
+        return cls((lo - margin * width).float(), (hi + margin * width).float(), margin)
+
+    def inside(self, nxt: Tensor) -> Tensor:
+        """(B,) bool: every dimension within its bounds (False for NaN)."""
+        return ((nxt >= self.low) & (nxt <= self.high)).all(-1)
+
+    def to_checkpoint(self) -> dict[str, Any]:
+        return {"margin": self.margin, "low": self.low.cpu().tolist(), "high": self.high.cpu().tolist()}
+
+    @classmethod
+    def from_checkpoint(cls, blob: dict[str, Any]) -> StateBox:
+        return cls(torch.tensor(blob["low"]), torch.tensor(blob["high"]), blob["margin"])
