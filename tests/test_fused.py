@@ -142,7 +142,7 @@ def test_train_policy_steps_fused_by_default_and_records_it(ip_world, tmp_path):
     for out in outs:
         res = run_train_policy(TrainPolicyConfig(world=str(ip_world), algo="ppo", episodes=20, eval_every=10,
                                                  eval_episodes=2, output=str(out), quiet=True))
-        assert out.exists() and res.final_real_return > 0
+        assert out.exists() and res.final_real_return > 0 and res.world_step.startswith("fused (auto: numba")
     blobs = [load_checkpoint(out, "policy") for out in outs]
     assert blobs[0]["world_step"] == "fused" and blobs[0]["provenance"]["config"]["step_used"] == "fused"
     assert blobs[0]["provenance"]["config"]["step"] == "auto"

@@ -123,6 +123,8 @@ def train_policy(cfg: TrainPolicyConfig, results: Any) -> None:
     With --seeds, one policy per seed in one process (in a world model, the seeds' episodes share each
     batched model step).
     """
+    if results and results[0].world_step:
+        console.print(f"world step: {results[0].world_step}")
     for res in results:
         console.print(f"wrote {res.output}: {res.method} final real return {res.final_return:z.1f} (mean of the "
                       f"last 3 evaluations; the last {res.last_return:z.1f} +- {res.final_real_se:z.1f}, "

@@ -61,6 +61,7 @@ class TrainPolicyResult:
     method: str
     final_return: float  # the mean of the last 3 evaluations (the final score reports use)
     last_return: float  # the last evaluation alone (= final_real_return)
+    world_step: str | None = None  # in a world model: the step kind that ran and why (mood_cli.models.steps)
 
 
 def method_label(world_blob: dict | None, algo: str) -> str:
@@ -250,7 +251,8 @@ def finish_run(cfg: TrainPolicyConfig, out: Path, run: StageRun, agent: Agent, r
             "provenance": provenance("train-policy", {**asdict(cfg), "step_used": record.get("step_used")},
                                      {k: v for k, v in (("world", cfg.world), ("data", cfg.data)) if v})}
     save_checkpoint(out, "policy", ckpt)
-    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in history), method, score, final[1])
+    step = f"{record['step_used']} ({record['step_reason']})" if "step_used" in record else None
+    res = TrainPolicyResult(out, final[1], final[2], max(h[1] for h in history), method, score, final[1], step)
     run.finish(res)
     return res
 
