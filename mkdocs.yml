@@ -63,6 +63,15 @@ plugins:
             heading_level: 2
 
 nav:
+  - Getting started:
+      - index.md
+      - Options and conventions: usage.md
+  - Tutorials:
+      - The pipeline on InvertedPendulum: tutorials/pipeline.md
+      - Your own env and data: tutorials/own_env.md
+      - A world in another RL library: tutorials/rl_libraries.md
+      - Counterfactual queries: tutorials/counterfactual_queries.md
+      - The grid on a cluster: tutorials/cluster.md
   - Experiments:
       - Results: results.md
       - Model accuracy: model_accuracy.md
