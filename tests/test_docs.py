@@ -1,6 +1,6 @@
 """The documentation site (mkdocs.yml): its strict build fails on a broken link or an unknown API reference,
-and the API pages cover every stage config, world class and algorithm config. scripts/test.sh builds the
-real site; these tests build throwaway copies."""
+the API pages cover every stage config, world class and algorithm config, and README.md stays short with
+working links. scripts/test.sh builds the real site; these tests build throwaway copies."""
 
 from __future__ import annotations
 
@@ -83,6 +83,16 @@ def test_every_docs_page_is_in_the_nav_and_opens_with_a_short_summary():
                 break
             summary.append(line)
         assert 1 <= len(summary) <= 5, f"{rel}: its opening summary has {len(summary)} lines (at most 5)"
+
+
+def test_the_readme_is_short_and_its_links_resolve():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 130
+    setup = [line.split("#")[0].strip() for line in text.split("```bash", 1)[1].split("```", 1)[0].splitlines()]
+    assert [c for c in setup if c] == ["bash examples/inverted_pendulum.sh", "bash scripts/test.sh"]
+    for target in re.findall(r"\]\(([^)#\s]+)[^)]*\)", text):
+        if not target.startswith("http"):
+            assert (ROOT / target).exists(), target
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")

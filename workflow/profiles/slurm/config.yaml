@@ -1,6 +1,6 @@
 # The grid on a Slurm cluster (snakemake-executor-plugin-slurm): every job is an sbatch job, and snakemake,
-# on a login node, submits jobs as their inputs are ready and polls their state. README.md's "The grid on a
-# cluster" has the command:
+# on a login node, submits jobs as their inputs are ready and polls their state. README.md and
+# docs/tutorials/cluster.md have the command:
 #   snakemake -s workflow/Snakefile --profile workflow/profiles/slurm \
 #     --default-resources slurm_account=ACCOUNT slurm_partition=PARTITION --config preset=paper
 # Each rule's memory (mem_mb) and time limit (runtime, minutes) come from workflow/config.yaml's `resources`;
