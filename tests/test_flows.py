@@ -57,3 +57,28 @@ def test_dense_flow_has_full_passes_and_checkpoint_round_trip():
     again = TupleFlow.from_checkpoint(flow.to_checkpoint())
     x = torch.randn(4, 6)
     assert torch.equal(again.encode(x), flow.encode(x))
+
+
+def test_min_slope_bounds_every_layers_scale_and_matches_zuko():
+    """With ``min_slope``, every layer's log-scale stays within +-log(1/min_slope) however large the raw
+    scale, so one layer's inverse multiplies a deviation by at most 1/min_slope; mood's own passes (encode,
+    decode, per-coordinate density) agree with zuko's transform built with the same slope."""
+    import math
+
+    torch.manual_seed(0)
+    A = torch.eye(6, dtype=torch.bool)
+    A[3:, :3] = True
+    flow = TupleFlow(6, A, transforms=3, hidden=(16,), min_slope=0.1)
+    with torch.no_grad():
+        for p in flow.parameters():
+            p.mul_(40)  # raw scales far beyond the bound
+    x = torch.randn(64, 6) * 3
+    plain = TupleFlow(6, A, transforms=3, hidden=(16,), min_slope=0.1)  # untouched weights: an exact round trip
+    assert torch.allclose(plain.decode(plain.encode(x)), x, atol=1e-4)
+    u, trace = flow.encode_trace(x)
+    bound = math.log(10)
+    assert all(ls.abs().max() < bound for _, ls in trace) and max(ls.abs().max() for _, ls in trace) > 0.9 * bound
+    assert torch.allclose(u, flow.flow().transform(flow.standardize(x)), atol=1e-4)
+    assert torch.allclose(flow.log_prob_parts(x).sum(-1), flow.log_prob(x), atol=1e-3)
+    again = TupleFlow.from_checkpoint(flow.to_checkpoint())
+    assert again.config["min_slope"] == 0.1 and torch.equal(again.encode(x), u)

@@ -166,14 +166,15 @@ def test_a_rows_kernel_result_does_not_depend_on_its_batch(ip_world):
     s = blob["start_states"][:9].numpy().copy()
     a = (torch.linspace(-3, 3, 9)[:, None]).numpy().copy()
     args = (p, lay, fused.code, fused.mean, fused.std)
-    batch = k.encode(s, a, *args, fused.delta)
+    batch = k.encode(s, a, *args, fused.delta, fused.log_slope)
     for r in (0, 4, 8):
-        alone = k.encode(s[r:r + 1], a[r:r + 1], *args, fused.delta)
+        alone = k.encode(s[r:r + 1], a[r:r + 1], *args, fused.delta, fused.log_slope)
         assert (alone[0][0] == batch[0][r]).all() and (alone[1][:, 0] == batch[1][:, r]).all()
     u, shifts, log_scales = batch
-    dec = k.decode(u, shifts, log_scales, *args, fused.obs_dim, fused.act_dim, fused.passes, fused.delta)
+    dec = k.decode(u, shifts, log_scales, *args, fused.obs_dim, fused.act_dim, fused.passes, fused.delta,
+                   fused.log_slope)
     one = k.decode(u[4:5].copy(), shifts[:, 4:5].copy(), log_scales[:, 4:5].copy(), *args, fused.obs_dim,
-                   fused.act_dim, fused.passes, fused.delta)
+                   fused.act_dim, fused.passes, fused.delta, fused.log_slope)
     assert all((x[0] == y[4]).all() for x, y in zip(one, dec, strict=True))
 
 

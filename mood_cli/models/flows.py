@@ -26,20 +26,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 import torch
 import zuko
 from torch import Tensor, nn
 from zuko.flows.autoregressive import MaskedAutoregressiveTransform
+from zuko.transforms import MonotonicAffineTransform
 
 from mood_cli.models.layers import ACTIVATIONS
 
-__all__ = ["TupleFlow", "TARGETS"]
+__all__ = ["TupleFlow", "TARGETS", "MIN_SLOPE"]
 
 TARGETS = ("next", "delta")  # what the flow models of the next state: s' itself, or d = s' - s
 
-_LOG_SLOPE = abs(math.log(1e-3))  # zuko MonotonicAffineTransform's default minimum slope
+MIN_SLOPE = 1e-3  # zuko MonotonicAffineTransform's default minimum slope
 Made = list[tuple[Tensor, Tensor, nn.Module | None]]  # one layer's MADE: (W * mask, b, activation) per linear
 
 
@@ -49,15 +51,19 @@ class TupleFlow(nn.Module):
     def __init__(self, features: int, adjacency: Tensor | None = None, transforms: int = 5,
                  hidden: Sequence[int] = (64, 64, 64), activation: str = "elu",
                  mean: Tensor | None = None, std: Tensor | None = None, target: str = "next",
-                 obs_dim: int | None = None) -> None:
+                 obs_dim: int | None = None, min_slope: float = MIN_SLOPE) -> None:
         super().__init__()
         if target not in TARGETS:
             raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+        if not 0 < min_slope < 1:
+            raise ValueError(f"min_slope must lie in (0, 1), got {min_slope}")
         if target == "delta" and (obs_dim is None or 2 * obs_dim >= features):
             raise ValueError("target='delta' needs obs_dim with 2 * obs_dim < features")
         self.config = {"features": features, "transforms": transforms, "hidden": list(hidden),
                        "activation": activation, "causal": adjacency is not None, "target": target,
-                       "obs_dim": obs_dim}
+                       "obs_dim": obs_dim, "min_slope": min_slope}
+        #: |log min_slope|: every layer's log-scale lies in (-log_slope, log_slope) (:meth:`affine`)
+        self.log_slope = abs(math.log(min_slope))
         self.target, self.obs_dim = target, obs_dim
         self.register_buffer("mean", torch.zeros(features) if mean is None else mean.float())
         self.register_buffer("std", torch.ones(features) if std is None else std.float())
@@ -74,8 +80,9 @@ class TupleFlow(nn.Module):
             else:
                 order = torch.arange(features)
                 kw = {"order": order if i % 2 == 0 else order.flip(0)}
-            layers.append(MaskedAutoregressiveTransform(features, hidden_features=tuple(hidden),
-                                                        activation=act, **kw))
+            layers.append(MaskedAutoregressiveTransform(
+                features, hidden_features=tuple(hidden), activation=act,
+                univariate=partial(MonotonicAffineTransform, slope=min_slope), **kw))
         base = zuko.lazy.UnconditionalDistribution(
             zuko.distributions.DiagNormal, torch.zeros(features), torch.ones(features), buffer=True)
         self.flow = zuko.lazy.Flow(layers, base)
@@ -142,13 +149,13 @@ class TupleFlow(nn.Module):
             layers.append(triples)
         return layers
 
-    @staticmethod
-    def affine(made: Made, z: Tensor) -> tuple[Tensor, Tensor]:
+    def affine(self, made: Made, z: Tensor) -> tuple[Tensor, Tensor]:
         r"""One layer's affine parameters at ``z``: shift ``b`` and log-scale ``l``.
 
         zuko's :class:`MonotonicAffineTransform` bounds the raw scale ``a`` as
-        :math:`l = a / (1 + |a| / |\log \text{slope}|)` (slope ``1e-3``), so the forward is
-        ``y = z e^l + b`` and the inverse ``z = (y - b) / e^l``.
+        :math:`l = a / (1 + |a| / |\log \text{slope}|)` (``min_slope``, zuko's default ``1e-3``), so the
+        forward is ``y = z e^l + b`` and the inverse ``z = (y - b) / e^l``: each layer's inverse can
+        multiply a deviation by at most ``1 / min_slope``.
         """
         h = z
         for w, b, act in made:
@@ -156,7 +163,7 @@ class TupleFlow(nn.Module):
             if act is not None:
                 h = act(h)
         shift, a = h.chunk(2, dim=-1)
-        return shift, a / (1 + a.abs() / _LOG_SLOPE)
+        return shift, a / (1 + a.abs() / self.log_slope)
 
     def encode_trace(self, x: Tensor) -> tuple[Tensor, list[tuple[Tensor, Tensor]]]:
         """``u = F(x)`` and, for every layer, its affine parameters (shift, log-scale) at its input."""
@@ -175,13 +182,12 @@ class TupleFlow(nn.Module):
             y, _ = self._solve(made, y, self.affine(made, torch.zeros_like(y)), t.passes)
         return self.destandardize(y)
 
-    @staticmethod
-    def _solve(made: Made, y: Tensor, params: tuple[Tensor, Tensor], passes: int) -> tuple[Tensor, Tensor]:
+    def _solve(self, made: Made, y: Tensor, params: tuple[Tensor, Tensor], passes: int) -> tuple[Tensor, Tensor]:
         """Invert one layer from a first guess of its parameters: ``passes`` fixed-point sweeps."""
         shift, log_scale = params
         x = (y - shift) / log_scale.exp()
         for _ in range(passes - 1):
-            shift, log_scale = TupleFlow.affine(made, x)
+            shift, log_scale = self.affine(made, x)
             x = (y - shift) / log_scale.exp()
         return x, log_scale
 

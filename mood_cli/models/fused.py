@@ -83,6 +83,7 @@ class FusedFlowStep:
         self.kernels = k
         self.obs_dim, self.act_dim, self.passes = world.obs_dim, world.act_dim, int(world.passes)
         self.delta = flow.target == "delta"
+        self.log_slope = np.float32(flow.log_slope)
         self.tail = mapper.tail
         with torch.no_grad():
             made = flow._masked_layers()
@@ -112,13 +113,13 @@ class FusedFlowStep:
     def __call__(self, s: Tensor, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         k, p, lay, code, mean, std = self.kernels, self.params, self.layout, self.code, self.mean, self.std
         u, shifts, log_scales = k.encode(s.numpy(force=True), a.numpy(force=True), p, lay, code, mean, std,
-                                         self.delta)
+                                         self.delta, self.log_slope)
         h = torch.from_numpy(u)
         for fn, args in self.mapper:
             h = fn(h, *args)
         u[:, self.tail:] = h.numpy()  # G's answer in place: u_s, u_a pass through (h no longer reads u)
         out = k.decode(u, shifts, log_scales, p, lay, code, mean, std, self.obs_dim, self.act_dim, self.passes,
-                       self.delta)
+                       self.delta, self.log_slope)
         return tuple(torch.from_numpy(x) for x in out)
 
     def step(self, s: Tensor, a: Tensor) -> tuple[Tensor, ...]:

@@ -25,7 +25,6 @@ __all__ = ["ACTIVATION_CODES", "encode", "decode", "check"]
 #: an activation module's class name -> the kernels' code for it
 ACTIVATION_CODES = {"ELU": 1, "ReLU": 2, "Tanh": 3, "LeakyReLU": 4, "SiLU": 5}
 
-_LOG_SLOPE = np.float32(abs(math.log(1e-3)))  # zuko MonotonicAffineTransform's default minimum slope
 _HALF_LOG_2PI = np.float32(0.5 * math.log(2 * math.pi))
 _ONE, _HALF, _ZERO, _LEAK = np.float32(1.0), np.float32(0.5), np.float32(0.0), np.float32(0.01)
 
@@ -81,8 +80,9 @@ def _activate(h, code):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _affine(params, layout, code, z, shift, log_scale):  # pragma: no cover - compiled
-    """One layer's MADE at ``z``: shift and bounded log-scale, :math:`l = a / (1 + |a| / |\\log 10^{-3}|)`.
+def _affine(params, layout, code, z, shift, log_scale, log_slope):  # pragma: no cover - compiled
+    """One layer's MADE at ``z``: shift and bounded log-scale, :math:`l = a / (1 + |a| / |\\log \\text{slope}|)`
+    (``log_slope`` = |log of the flow's minimum slope|).
 
     ``layout`` is this layer's (linears, 4) block of the flat weights' layout."""
     h = z
@@ -99,11 +99,11 @@ def _affine(params, layout, code, z, shift, log_scale):  # pragma: no cover - co
         for j in range(d):
             shift[r, j] = h[r, j]
             a = h[r, d + j]
-            log_scale[r, j] = a / (_ONE + abs(a) / _LOG_SLOPE)
+            log_scale[r, j] = a / (_ONE + abs(a) / log_slope)
 
 
 @numba.njit(cache=True)
-def encode(s, a, params, layout, code, mean, std, delta):  # pragma: no cover - compiled
+def encode(s, a, params, layout, code, mean, std, delta, log_slope):  # pragma: no cover - compiled
     """``F(s, a, s, 0)`` and its trace: ``(u~, shifts, log_scales)``, the last two (layers, rows, D)."""
     rows, n = s.shape
     m = a.shape[1]
@@ -122,7 +122,7 @@ def encode(s, a, params, layout, code, mean, std, delta):  # pragma: no cover - 
     shifts = np.empty((layers, rows, d), np.float32)
     log_scales = np.empty((layers, rows, d), np.float32)
     for layer in range(layers):
-        _affine(params, layout[layer], code, z, shifts[layer], log_scales[layer])
+        _affine(params, layout[layer], code, z, shifts[layer], log_scales[layer], log_slope)
         for r in range(rows):
             for j in range(d):
                 z[r, j] = z[r, j] * np.exp(log_scales[layer, r, j]) + shifts[layer, r, j]
@@ -130,7 +130,8 @@ def encode(s, a, params, layout, code, mean, std, delta):  # pragma: no cover - 
 
 
 @numba.njit(cache=True)
-def decode(u, shifts, log_scales, params, layout, code, mean, std, n, m, passes, delta):  # pragma: no cover - compiled
+def decode(u, shifts, log_scales, params, layout, code, mean, std, n, m, passes, delta,
+           log_slope):  # pragma: no cover - compiled
     """``F^{-1}(u)`` from the trace, ``passes`` sweeps a layer: ``(s', r, log p, factors (rows, 3))``."""
     rows, d = u.shape
     y = u.copy()
@@ -144,7 +145,7 @@ def decode(u, shifts, log_scales, params, layout, code, mean, std, n, m, passes,
                 log_scale[r, j] = log_scales[layer, r, j]
                 x[r, j] = (y[r, j] - shifts[layer, r, j]) / np.exp(log_scale[r, j])
         for _ in range(passes - 1):
-            _affine(params, layout[layer], code, x, shift, log_scale)
+            _affine(params, layout[layer], code, x, shift, log_scale, log_slope)
             for r in range(rows):
                 for j in range(d):
                     x[r, j] = (y[r, j] - shift[r, j]) / np.exp(log_scale[r, j])

@@ -131,6 +131,9 @@ class FitFlowConfig:
     order: str | None = field(default=None, metadata={
         "help": "Without a graph: complete (the complete time-ordered DAG, default: MOOD-RL) or alternating "
                 "(no mask, layers alternate the variable order; an ablation)."})
+    min_slope: float = field(default=1e-3, metadata={
+        "help": "Each affine layer's smallest slope (zuko's default 1e-3): its log-scale is soft-bounded to "
+                "+-log(1/min_slope), so its inverse multiplies a deviation by at most 1/min_slope."})
 
 
 @dataclass

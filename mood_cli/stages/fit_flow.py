@@ -49,6 +49,8 @@ class FitFlowResult:
 def _check(cfg: FitFlowConfig) -> None:
     if cfg.epochs < 1 or cfg.batch_size < 1:
         raise MoodError("--epochs and --batch-size must be at least 1")
+    if not 0 < cfg.min_slope < 1:
+        raise MoodError(f"--min-slope must lie in (0, 1), got {cfg.min_slope}")
     if not 0 <= cfg.holdout < 1:
         raise MoodError(f"--holdout must be in [0, 1), got {cfg.holdout}")
     if cfg.graph is not None and cfg.no_graph:
@@ -104,7 +106,7 @@ def run_fit_flow(cfg: FitFlowConfig) -> FitFlowResult:
     x = torch.as_tensor(data.tuples(), device=device)
     hold, train = _holdout_split(cfg, x, device)
     flow = TupleFlow(x.shape[1], _adjacency(cfg, data, graph), cfg.transforms, cfg.hidden, cfg.activation,
-                     target=cfg.target, obs_dim=data.obs_dim).to(device)
+                     target=cfg.target, obs_dim=data.obs_dim, min_slope=cfg.min_slope).to(device)
     mean, std = standardization(flow.shear(train))
     flow.mean.copy_(mean)
     flow.std.copy_(std)
