@@ -67,3 +67,15 @@ def test_a_bad_state_box_is_one_error(ip_data, tmp_path):
         with pytest.raises(MoodError, match="--state-box"):
             run_fit_mapper(FitMapperConfig(str(ip_data), output=str(tmp_path / "w.pt"), kind="mlp", state_box=bad))
     assert not (tmp_path / "w.pt").exists()
+
+
+def test_auto_boxes_flow_worlds_only(ip_world, ip_data, tmp_path):
+    """``--state-box auto`` (the default) gives a flow world the box of margin 0.1 and the baselines none."""
+    from mood_cli.stages.fit_mapper import AUTO_BOX_MARGIN
+
+    assert AUTO_BOX_MARGIN == {"flow": 0.1, "mlp": None, "mopo": None}
+    blob = load_checkpoint(ip_world, "world")  # the test world, fitted with the defaults
+    assert blob["state_box"]["margin"] == 0.1
+    run_fit_mapper(FitMapperConfig(str(ip_data), output=str(tmp_path / "mlp.pt"), kind="mlp", epochs=1,
+                                   hidden=(8,), quiet=True))
+    assert load_checkpoint(tmp_path / "mlp.pt", "world")["state_box"] is None

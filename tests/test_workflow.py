@@ -71,6 +71,7 @@ def test_dry_run_of_the_paper_grid_over_four_envs_counts_the_jobs_per_rule(tmp_p
     assert sum("--logp-quantile 0.01" in c for c in training) == 48  # the flow worlds
     assert sum("--target delta" in c for c in training) == 72  # the flows and the MLP worlds
     assert sum("--step eager" in c for c in policies) == 144  # the frozen preset's world step, as it ran
+    assert sum("--state-box off" in c for c in training) == 48  # the flow worlds: the paper's, no box
     assert [c.split(" 1 ", 1)[1] for c in cmds if " report " in c] == ["report --grid runs/paper -o runs/paper/report"]
 
 
@@ -239,10 +240,14 @@ def test_a_killed_training_job_keeps_its_run_folder_and_the_next_run_resumes_it(
 
 
 def test_the_new_preset_version_records_the_default_world_step(tmp_path):
-    """fast-v2 is fast with ``--step auto`` in every world's policy run and eval-model; fast keeps eager."""
+    """fast-v2 is fast with ``--step auto`` in every world's policy run and the flow worlds' support box of
+    margin 0.1; fast keeps the eager step and no box."""
     for preset, step in (("fast-v2", "auto"), ("fast", "eager")):
         out = snakemake("-n", cwd=tmp_path, config=[f"preset={preset}", "envs=[Hopper]", "replicates=[0]",
                                                     "settings=[ppo-low]"])
         assert out.returncode == 0, out.stdout + out.stderr
         worlds = [c for c in shell_commands(out.stdout) if " train-policy --world " in c]
         assert len(worlds) == 4 and all(f" --step {step} " in c for c in worlds), worlds
+        flows = [c for c in shell_commands(out.stdout) if " fit-mapper " in c and " --flow " in c]
+        box = "0.1" if preset == "fast-v2" else "off"
+        assert len(flows) == 2 and all(f" --state-box {box} " in c for c in flows), flows

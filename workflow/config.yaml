@@ -57,6 +57,8 @@ env_specs:
 #   mopo_penalty: MOPO's reward penalty lambda; optidice_alpha: OptiDICE's divergence weight alpha.
 #   world_step: `train-policy --step` and `eval-model --step` (auto: the fused kernels for flow worlds on the CPU;
 #     eager: torch, what the paper and fast presets' archived runs used, kept so that they rerun as they ran).
+#   state_box: the flow worlds' `fit-mapper --state-box` ("off": none, what the paper and fast presets ran with;
+#     a margin: the support box, docs/model_accuracy.md). Quoted: YAML reads a bare off as false.
 presets:
   paper:
     collect_episodes: 3000
@@ -81,6 +83,7 @@ presets:
     mopo_penalty: 1.0
     optidice_alpha: 0.1
     world_step: eager
+    state_box: "off"
   # The paper's data, each split capped at 100,000 transitions (only HalfCheetah's and Walker2d's are larger);
   # at 600 PPO episodes Online PPO had not learned InvertedPendulum (39), hence 1500.
   fast:
@@ -106,7 +109,10 @@ presets:
     mopo_penalty: 1.0
     optidice_alpha: 0.1
     world_step: eager
-  # fast with the default world step (auto): the same budgets and method options.
+    state_box: "off"
+  # fast with the defaults chosen since: the world step auto and the flow worlds' support box of margin 0.1
+  # (chosen on InvertedPendulum and Hopper, replicates 0 and 1, by eval-model alone); the same budgets and
+  # the other method options.
   fast-v2:
     collect_episodes: 3000
     low_episodes: null
@@ -130,6 +136,7 @@ presets:
     mopo_penalty: 1.0
     optidice_alpha: 0.1
     world_step: auto
+    state_box: "0.1"
   # Seconds per stage, for tests of the workflow itself: its returns mean nothing.
   tiny:
     collect_episodes: 150
@@ -154,6 +161,7 @@ presets:
     mopo_penalty: 1.0
     optidice_alpha: 0.1
     world_step: auto
+    state_box: auto
 
 # --- per-rule resources: memory (MB) and, for cluster executors, the time limit (minutes) ---------------------
 # Estimates for the paper preset's largest env, from its data sizes (HalfCheetah: 3,000,000 collected

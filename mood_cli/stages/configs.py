@@ -180,7 +180,7 @@ class FitMapperConfig:
     state_box: str = field(default="auto", metadata={
         "help": "Support box: a predicted next state outside the training split's range of next states, widened "
                 "on each side by this fraction of the range, is cut as out of distribution (a number such as 0.5; "
-                "off: no box; auto: the kind's default, see docs/model_accuracy.md)."})
+                "off: no box; auto: 0.1 for flow worlds, off for mlp and mopo; docs/model_accuracy.md)."})
     target: str | None = field(default=None, metadata={
         "help": "What the MLP regresses of the next state: delta (s' - s, default) or next (s' itself, the "
                 "paper's MLP). A flow world takes its target from `mood fit-flow --target`; MOPO predicts s' - s.",

@@ -101,8 +101,10 @@ def world_facts(data: TransitionData, cfg: FitMapperConfig, flow_env: str | None
     return facts
 
 
-#: ``--state-box auto``: each world kind's support-box margin (None: no box)
-AUTO_BOX_MARGIN: dict[str, float | None] = {"flow": None, "mlp": None, "mopo": None}
+#: ``--state-box auto``: each world kind's support-box margin (None: no box). The flow worlds' 0.1 was chosen
+#: on InvertedPendulum and Hopper, replicates 0 and 1, by their open-loop error alone (docs/model_accuracy.md,
+#: "The diverging tail"); the baselines keep their published form.
+AUTO_BOX_MARGIN: dict[str, float | None] = {"flow": 0.1, "mlp": None, "mopo": None}
 
 
 def box_margin(cfg: FitMapperConfig) -> float | None:
