@@ -47,16 +47,26 @@ class RunningNorm(nn.Module):
 
 
 class GaussianPolicy(nn.Module):
-    """``pi(a | s) = N(mu_theta(norm(s)), diag(exp(log_std)))`` in the normalised action space."""
+    """``pi(a | s) = N(mu_theta(norm(s)), diag(exp(log_std)))`` in the normalised action space.
+
+    With ``squash`` the mean network ends in ``tanh``. The offline agents' actors are of this class, so every
+    checkpoint acts alone the same way: TD3+BC's deterministic actor is the mean, CQL's tanh-Gaussian acts
+    (deterministically) with ``tanh`` of its mean, its state-dependent log-std head staying with the agent.
+    """
 
     def __init__(self, obs_dim: int, act_dim: int, action_low: Sequence[float], action_high: Sequence[float],
-                 hidden: Sequence[int] = (64, 64), activation: str = "tanh", log_std: float = -0.5) -> None:
+                 hidden: Sequence[int] = (64, 64), activation: str = "tanh", log_std: float = -0.5,
+                 squash: bool = False) -> None:
         super().__init__()
         self.config = {"obs_dim": obs_dim, "act_dim": act_dim, "action_low": list(map(float, action_low)),
                        "action_high": list(map(float, action_high)), "hidden": list(hidden),
                        "activation": activation, "log_std": log_std}
+        if squash:  # recorded only when set, so a checkpoint reads the same as before the option existed
+            self.config["squash"] = True
         self.norm = RunningNorm(obs_dim)
         self.mu = mlp(obs_dim, act_dim, hidden, activation, out_gain=0.01)
+        if squash:  # mu = tanh(last layer): the mean lies in (-1, 1) (IQL's and TD3+BC's actors; CQL's tanh(mean))
+            self.mu.append(nn.Tanh())
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std)))
         self.register_buffer("low", torch.tensor(self.config["action_low"]))
         self.register_buffer("high", torch.tensor(self.config["action_high"]))

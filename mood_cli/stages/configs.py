@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import Field, dataclass, field, fields
 from typing import Any
 
-from mood_cli.agents.configs import ALGO_CONFIGS
+from mood_cli.agents.configs import ALGO_CONFIGS, OFFLINE_ALGOS
 from mood_cli.core.config import default_of, format_sizes, parse_label_path
 
 __all__ = [
@@ -181,12 +181,15 @@ class TrainPolicyConfig:
     world: str | None = field(default=None, metadata={
         "help": "World checkpoint (offline training in the model).", "path": True})
     env: str | None = field(default=None, metadata={
-        "help": "Train online in this real env instead (Online); with --algo optidice, the env of a data set "
+        "help": "Train online in this real env instead (Online); with --data, the env of a data set "
                 "that names none."})
     data: str | None = field(default=None, metadata={
-        "help": "Data set for --algo optidice (model-free, offline).", "path": True})
-    algo: str = field(default="reinforce", metadata={"help": "reinforce, ppo or optidice."})
-    episodes: int = field(default=5000, metadata={"help": "Training episodes (paper: REINFORCE 5000, PPO 3000)."})
+        "help": "Data set for --algo optidice, iql, td3bc or cql (model-free, offline).", "path": True})
+    algo: str = field(default="reinforce", metadata={
+        "help": "reinforce, ppo (in a --world or --env), optidice, iql, td3bc or cql (from --data)."})
+    episodes: int = field(default=5000, metadata={
+        "help": "Training episodes (paper: REINFORCE 5000, PPO 3000); from --data, an episode is "
+                "--steps-per-episode gradient steps."})
     seed: int = field(default=0, metadata={"help": SEED_HELP})
     seeds: tuple[int, ...] | None = field(default=None, metadata={
         "help": "Train these seeds in one process instead of --seed, e.g. 0,1,2: seed k writes what --seed k "
@@ -194,9 +197,11 @@ class TrainPolicyConfig:
                 "runs/ip/crl/seed0.pt and the run folder runs/ip/crl/seed0/). In a world model the seeds' episodes "
                 "share one batched model step (equal to --seed k's up to float rounding, docs/design.md); Online "
                 "and OptiDICE train them one after another.", "parse": "seeds"})
-    lr: float | None = agent_field("lr", "Policy learning rate")
+    lr: float | None = agent_field("lr", "Policy learning rate (IQL, TD3+BC: every network's)")
     batch_episodes: int | None = agent_field("batch_episodes", "Episodes per rollout batch")
-    eval_every: int = field(default=100, metadata={"help": "Evaluate in the real env every N episodes."})
+    eval_every: int = field(default=100, metadata={
+        "help": "Evaluate in the real env every N episodes (from --data: every N x --steps-per-episode gradient "
+                "steps)."})
     eval_episodes: int = field(default=10, metadata={"help": "Real-env episodes per evaluation."})
     logp_threshold: float | None = field(default=None, metadata={
         "help": "Truncate a model episode when log p < c (default: the world's stored c)."})
@@ -222,15 +227,31 @@ class TrainPolicyConfig:
     hidden: tuple[int, ...] | None = agent_field(
         "hidden", "Layer sizes: the policy's (PPO: and the critic's; OptiDICE: its nu and e networks')")
     max_grad_norm: float | None = agent_field("max_grad_norm")
-    critic_lr: float | None = agent_field("critic_lr", "PPO's critic learning rate")
+    critic_lr: float | None = agent_field("critic_lr", "Critic learning rate (PPO, CQL)")
     gae_lambda: float | None = agent_field("gae_lambda", "PPO's GAE lambda")
     ppo_clip: float | None = agent_field("clip", "PPO's clip range epsilon")
     ppo_epochs: int | None = agent_field("epochs", "PPO's SGD passes over each batch")
     minibatch_size: int | None = agent_field("minibatch_size", "PPO's steps per minibatch")
     episodes_per_update: int | None = agent_field("episodes_per_update", "REINFORCE's episodes per policy step")
-    batch_size: int | None = agent_field("batch_size", "OptiDICE's transitions per gradient step")
+    batch_size: int | None = agent_field("batch_size", "Transitions per gradient step (from --data)")
     reward_scale: float | None = agent_field("reward_scale", "OptiDICE's scale of the standardised rewards")
-    steps_per_episode: int | None = agent_field("steps_per_episode", "OptiDICE's gradient steps per 'episode'")
+    steps_per_episode: int | None = agent_field("steps_per_episode", "Gradient steps per 'episode' (from --data)")
+    steps: int | None = field(default=None, metadata={
+        "help": "From --data: the budget in gradient steps instead of --episodes, N / --steps-per-episode "
+                "episodes (N a multiple of it); --eval-every still counts episodes.", "only": {"algo": OFFLINE_ALGOS}})
+    tau: float | None = agent_field("tau", "Polyak rate of the target networks")
+    expectile: float | None = agent_field("expectile", "IQL's expectile tau of the value regression")
+    temperature: float | None = agent_field("temperature", "IQL's inverse temperature beta of the advantage weights")
+    max_weight: float | None = agent_field("max_weight", "IQL's clip of the advantage weights exp(beta A)")
+    return_scale: float | None = agent_field(
+        "return_scale", "IQL's reward scale: rewards times this over (max - min) of the data's episode returns")
+    td3_alpha: float | None = agent_field("td3_alpha", "TD3+BC's alpha of lambda = alpha / mean |Q|")
+    policy_noise: float | None = agent_field("policy_noise", "TD3+BC's std of the target policy's smoothing noise")
+    noise_clip: float | None = agent_field("noise_clip", "TD3+BC's clip of the smoothing noise")
+    policy_delay: int | None = agent_field("policy_delay", "TD3+BC's critic steps per actor step")
+    cql_weight: float | None = agent_field("cql_weight", "CQL's weight alpha of the conservative (min-Q) term")
+    cql_actions: int | None = agent_field("cql_actions", "CQL's actions sampled per source (uniform, pi(s), pi(s'))")
+    cql_temperature: float | None = agent_field("cql_temperature", "CQL's temperature of the logsumexp")
     tensorboard: bool = field(default=False, metadata={
         "help": "Also write metrics.csv's scalars as TensorBoard event files in the run folder (needs the "
                 "optional tensorboard extra of the package, or pip install tensorboard).", "flags": ("--tensorboard",)})

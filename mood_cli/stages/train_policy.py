@@ -1,16 +1,19 @@
 """``mood train-policy``: train a policy in a world model (offline), in the real env (Online), or
-from the data alone (OptiDICE).
+from the data alone (OptiDICE, IQL, TD3+BC, CQL).
 
 Every ``eval_every`` episodes the policy is run in the real env, for evaluation only,
 and a row goes to ``metrics.csv``: episodes, real return and its standard error, and,
 for the rollout algorithms, the mean model return, episode length, OOD-truncation rate and
 termination rate over the training episodes since the last row; in a flow world, the cut steps
 per episode whose factor fell below its own 1% quantile (``cut_state``: log p(s); ``cut_action``:
-log p(a | s); ``cut_transition``: log p(s', r | s, a); a cut can count under several). For OptiDICE one
-"episode" is ``steps_per_episode`` gradient steps (default 10), so its curve shares the
-x-axis. Each row also holds the agent's statistics (``agent.stat_keys``: PPO's losses, entropy,
-approximate KL, clip fraction and explained variance; REINFORCE's loss and baseline; OptiDICE's
-losses and weights), averaged over the updates since the last row. The policy checkpoint holds
+log p(a | s); ``cut_transition``: log p(s', r | s, a); a cut can count under several). For the agents that
+learn from the data alone (:data:`~mood_cli.agents.configs.OFFLINE_ALGOS`) one "episode" is
+``steps_per_episode`` gradient steps (default 10), so their curves share the x-axis; ``--steps N`` gives
+their budget in gradient steps instead (``N / steps_per_episode`` episodes), and ``--eval-every`` counts
+episodes for every algorithm. Each row also holds the agent's statistics (``agent.stat_keys``: PPO's losses,
+entropy, approximate KL, clip fraction and explained variance; REINFORCE's loss and baseline; OptiDICE's
+losses and weights; IQL's, TD3+BC's and CQL's losses and critic values), averaged over the updates since
+the last row. The policy checkpoint holds
 everything the policy needs to act. ``result.json`` holds the run's final score, ``final_return`` (the mean
 of its last 3 evaluations, :func:`~mood_cli.core.stats.final_score`), beside ``last_return`` (the last one).
 ``--seeds`` (:mod:`mood_cli.stages.train_seeds`) trains several
@@ -19,16 +22,20 @@ seeds in one process from the same pieces (:func:`setup_run`, :class:`Training`,
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from mood_cli.agents.base import Agent, OfflineAgent
+from mood_cli.agents.configs import ALGO_CONFIGS, OFFLINE_ALGOS
+from mood_cli.agents.cql import CQL
 from mood_cli.agents.evaluation import evaluate_policy
+from mood_cli.agents.iql import IQL
 from mood_cli.agents.optidice import OptiDICE, OptiDICEConfig
 from mood_cli.agents.policy import GaussianPolicy
+from mood_cli.agents.td3bc import TD3BC
 from mood_cli.agents.training import ALGOS, TrainLoop, make_agent
 from mood_cli.core.artifacts import check_output_path, load_checkpoint, provenance, save_checkpoint
 from mood_cli.core.config import check_applicable, overrides
@@ -46,9 +53,13 @@ from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
 from mood_cli.stages.configs import TrainPolicyConfig
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS", "setup_run",
-           "finish_run", "Training", "check_train_policy"]
+           "finish_run", "Training", "check_train_policy", "resolve_budget", "OFFLINE_LABELS"]
 
-ALL_ALGOS = (*ALGOS, "optidice")
+ALL_ALGOS = (*ALGOS, *OFFLINE_ALGOS)
+#: The method name of each agent that learns from the data alone.
+OFFLINE_LABELS = {"optidice": "OptiDICE", "iql": "IQL", "td3bc": "TD3+BC", "cql": "CQL"}
+#: The offline actor-critic agents, each built from the data set, the action bounds and its config.
+ACTOR_CRITICS: dict[str, type[IQL] | type[TD3BC] | type[CQL]] = {"iql": IQL, "td3bc": TD3BC, "cql": CQL}
 
 
 @dataclass
@@ -63,9 +74,9 @@ class TrainPolicyResult:
 
 
 def method_label(world_blob: dict | None, algo: str) -> str:
-    """The name a run carries in tables: Online, MOOD-CRL, MOOD-RL, MLP, MOPO, OptiDICE."""
-    if algo == "optidice":
-        return "OptiDICE"
+    """The name a run carries in tables: Online, MOOD-CRL, MOOD-RL, MLP, MOPO, OptiDICE, IQL, TD3+BC, CQL."""
+    if algo in OFFLINE_LABELS:
+        return OFFLINE_LABELS[algo]
     if world_blob is None:
         return "Online"
     if world_blob["world_kind"] == "flow":
@@ -77,13 +88,13 @@ def check_train_policy(cfg: TrainPolicyConfig) -> None:
     """Refuse a bad combination of options (one clear MoodError)."""
     if cfg.algo not in ALL_ALGOS:
         raise MoodError(f"unknown --algo '{cfg.algo}': choose one of {', '.join(ALL_ALGOS)}")
-    if cfg.algo == "optidice":
+    if cfg.algo in OFFLINE_ALGOS:
         if cfg.data is None or cfg.world:
-            raise MoodError("--algo optidice learns from the data alone: give --data DATA.h5 (and --env only "
+            raise MoodError(f"--algo {cfg.algo} learns from the data alone: give --data DATA.h5 (and --env only "
                             "where the data names no env) and no --world")
     elif (cfg.world is None) == (cfg.env is None) or cfg.data:
         raise MoodError("give exactly one of --world WORLD.pt (offline, in the model) or --env ENV (online); "
-                        "--data is for --algo optidice")
+                        f"--data is for --algo {', '.join(OFFLINE_ALGOS)}")
     if cfg.env_module and not cfg.env:
         raise MoodError("--env-module MODULE needs --env EnvId (the id the module registers)")
     alias = {True: "bootstrap", False: "terminal", None: cfg.ood_cut}[cfg.ood_bootstrap]
@@ -94,18 +105,30 @@ def check_train_policy(cfg: TrainPolicyConfig) -> None:
         raise MoodError("--logp-threshold, --max-steps and --compile apply to training in a --world model: "
                         "drop them")
     if cfg.world is None and cfg.fused:
-        raise MoodError("--fused runs the step of a --world model: drop it for Online and OptiDICE")
+        raise MoodError("--fused runs the step of a --world model: drop it for Online and --data runs")
     if cfg.fused and not fused_available():
         raise MoodError(NO_NUMBA)
     if cfg.world is None and (alias is not None or cfg.ood_score is not None):
         raise MoodError("--ood-cut, --ood-score and --ood-bootstrap/--ood-terminal apply to training in a world "
-                        "model (--world): drop them for Online and OptiDICE")
+                        "model (--world): drop them for Online and --data runs")
     if cfg.ood_cut is not None and cfg.ood_cut not in OOD_CUTS:
         raise MoodError(f"unknown --ood-cut '{cfg.ood_cut}': choose one of {', '.join(OOD_CUTS)}")
     if cfg.ood_score is not None and cfg.ood_score not in OOD_SCORES:
         raise MoodError(f"unknown --ood-score '{cfg.ood_score}': choose one of {', '.join(OOD_SCORES)}")
     if cfg.episodes < 1 or cfg.eval_every < 1 or cfg.eval_episodes < 1 or (cfg.batch_episodes or 1) < 1:
         raise MoodError("--episodes, --eval-every, --eval-episodes and --batch-episodes must be at least 1")
+    resolve_budget(cfg)
+
+
+def resolve_budget(cfg: TrainPolicyConfig) -> TrainPolicyConfig:
+    """``cfg`` with ``--steps N`` turned into its episodes, ``N / steps_per_episode`` (``cfg`` itself without)."""
+    if cfg.steps is None:
+        return cfg
+    per = cfg.steps_per_episode or next(f.default for f in fields(ALGO_CONFIGS[cfg.algo]) if f.name == "steps_per_episode")
+    if cfg.steps < per or cfg.steps % per:
+        raise MoodError(f"--steps {cfg.steps} must be a positive multiple of --steps-per-episode {per} (the "
+                        "gradient steps of one episode of the x-axis)")
+    return replace(cfg, episodes=cfg.steps // per)
 
 
 class Evaluator:
@@ -132,7 +155,7 @@ class Evaluator:
         ev = evaluate_policy(self.env, self.policy.to("cpu"), self.cfg.eval_episodes, seed=self.cfg.seed)
         self.policy.to(self.device)
         row: dict[str, Any] = {"episodes": done, "real_return": ev.mean, "real_return_se": ev.se}
-        if self.cfg.algo != "optidice":
+        if self.cfg.algo not in OFFLINE_ALGOS:
             row.update(self._model_means())
         row.update(self.stats.pop())
         self.run.metric(row, step="episodes")
@@ -161,13 +184,20 @@ class Evaluator:
         return means
 
 
-def _optidice(cfg: TrainPolicyConfig, device: torch.device) -> tuple[OptiDICE, str]:
-    """OptiDICE on the data set, with a fresh policy for the data's env."""
+def _offline(cfg: TrainPolicyConfig, device: torch.device) -> tuple[OfflineAgent, str]:
+    """An agent that learns from the data set alone (``cfg.algo`` in OFFLINE_ALGOS), with a fresh policy for the
+    data's env; an actor-critic's actor learning-rate schedule spans the run's ``episodes`` x ``steps_per_episode``
+    gradient steps."""
     data = load_dataset(cfg.data)
     env_id = resolve_env(data.env_id, cfg.env, cfg.env_module, cfg.data)
     facts = env_facts(env_id)
-    policy = GaussianPolicy(facts["obs_dim"], facts["act_dim"], facts["action_low"], facts["action_high"])
-    return OptiDICE(policy.to(device), data, OptiDICEConfig(**overrides(cfg)), device), env_id
+    if cfg.algo == "optidice":
+        policy = GaussianPolicy(facts["obs_dim"], facts["act_dim"], facts["action_low"], facts["action_high"])
+        return OptiDICE(policy.to(device), data, OptiDICEConfig(**overrides(cfg)), device), env_id
+    config = ALGO_CONFIGS[cfg.algo](**overrides(cfg))
+    agent = ACTOR_CRITICS[cfg.algo](data, facts["action_low"], facts["action_high"], config, device,
+                                    cfg.episodes * config.steps_per_episode)
+    return agent, env_id
 
 
 def _train_env(cfg: TrainPolicyConfig, blob: dict | None, device: torch.device,
@@ -199,6 +229,7 @@ def run_train_policy(cfg: TrainPolicyConfig) -> TrainPolicyResult:
     check_train_policy(cfg)
     if cfg.seeds is not None:
         raise ValueError("run_train_policy trains cfg.seed alone: train several seeds with run_train_seeds")
+    cfg = resolve_budget(cfg)
     out = check_output_path(cfg.output, [p for p in (cfg.world, cfg.data) if p])
     device = resolve_device(cfg.device)
     blob = load_checkpoint(cfg.world, "world") if cfg.world else None
@@ -214,8 +245,9 @@ def setup_run(cfg: TrainPolicyConfig, out: Path, blob: dict | None, device: torc
     torch.manual_seed(cfg.seed)
     train_env: BatchEnv | None = None
     threshold = None
-    if cfg.algo == "optidice":
-        agent, env_id = _optidice(cfg, device)
+    agent: Agent
+    if cfg.algo in OFFLINE_ALGOS:
+        agent, env_id = _offline(cfg, device)
     else:
         train_env, env_id, threshold = _train_env(cfg, blob, device, world)
         agent = make_agent(cfg.algo, train_env, overrides(cfg))
@@ -254,7 +286,7 @@ class Training:
         run.open(record, resumed=f"resumed after {self.start} episodes", tensorboard=cfg.tensorboard)
         self.evaluate = Evaluator(cfg, record["env_id"], run, agent, device,
                                   train_env if isinstance(train_env, ModelEnv) else None)
-        self.gen = torch.Generator().manual_seed(cfg.seed)  # OptiDICE's minibatch sampler
+        self.gen = torch.Generator().manual_seed(cfg.seed)  # the offline agents' minibatches (and noise)
         if state is not None:
             agent.load_state_dict(state["agent"])
             self.evaluate.history = [tuple(h) for h in state["history"]]
