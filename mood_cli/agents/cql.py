@@ -33,7 +33,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from mood_cli.agents.configs import CQLConfig
-from mood_cli.agents.offline import Batch, Ensemble, OfflineLearner, ReplayData, make_actor, polyak
+from mood_cli.agents.offline import Batch, Ensemble, OfflineLearner, ReplayData, adam, make_actor, polyak
 from mood_cli.data.datasets import TransitionData
 
 __all__ = ["CQLConfig", "CQL", "conservative_gap", "tanh_gaussian_log_prob"]
@@ -76,9 +76,9 @@ class CQL(OfflineLearner):
         self.q = Ensemble(2, data.obs_dim + data.act_dim, 1, config.hidden).to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.log_alpha = torch.zeros((), device=self.device, requires_grad=True)
-        self.opt_q = torch.optim.Adam(self.q.parameters(), lr=config.critic_lr)
-        self.opt_pi = torch.optim.Adam([*self.policy.mu.parameters(), *self.log_std_head.parameters()], lr=config.lr)
-        self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=config.lr)
+        self.opt_q = adam(self.q.parameters(), config.critic_lr)
+        self.opt_pi = adam([*self.policy.mu.parameters(), *self.log_std_head.parameters()], config.lr)
+        self.opt_alpha = adam([self.log_alpha], config.lr)
 
     def sample(self, s: Tensor, gen: torch.Generator, n: int | None = None) -> tuple[Tensor, Tensor]:
         """``a = tanh(mean + std eps)`` at states ``s`` (B, d) and its log density; ``n``: n draws, (n, B, m)."""

@@ -28,7 +28,7 @@ import torch
 from torch import Tensor
 
 from mood_cli.agents.configs import IQLConfig
-from mood_cli.agents.offline import Batch, Ensemble, OfflineLearner, ReplayData, make_actor, polyak
+from mood_cli.agents.offline import Batch, Ensemble, OfflineLearner, ReplayData, adam, make_actor, polyak
 from mood_cli.data.datasets import TransitionData
 from mood_cli.models.layers import mlp
 
@@ -64,9 +64,9 @@ class IQL(OfflineLearner):
         self.q = Ensemble(2, n + m, 1, config.hidden).to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.v = mlp(n, 1, config.hidden, "relu").to(self.device)
-        self.opt_q = torch.optim.Adam(self.q.parameters(), lr=config.lr)
-        self.opt_v = torch.optim.Adam(self.v.parameters(), lr=config.lr)
-        self.opt_pi = torch.optim.Adam(self.policy.parameters(), lr=config.lr)
+        self.opt_q = adam(self.q.parameters(), config.lr)
+        self.opt_v = adam(self.v.parameters(), config.lr)
+        self.opt_pi = adam(self.policy.parameters(), config.lr)
 
     def actor_lr(self) -> float:
         """The cosine-decayed policy learning rate of the next step (``CosineAnnealingLR`` over the run)."""

@@ -25,7 +25,7 @@ from mood_cli.agents.policy import GaussianPolicy
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import TransitionData
 
-__all__ = ["Batch", "ReplayData", "Ensemble", "polyak", "OfflineLearner", "STATE_EPS", "make_actor"]
+__all__ = ["Batch", "ReplayData", "Ensemble", "polyak", "OfflineLearner", "STATE_EPS", "make_actor", "adam"]
 
 #: added to the data's state standard deviation (TD3+BC's normalisation)
 STATE_EPS = 1e-3
@@ -106,6 +106,11 @@ class Ensemble(nn.Module):
             if j < last:
                 x = torch.relu(x)
         return x
+
+
+def adam(params: Any, lr: float) -> torch.optim.Adam:
+    """Adam with its fused kernel (one pass over every parameter per step; on the CPU too)."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
 
 
 @torch.no_grad()

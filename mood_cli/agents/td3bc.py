@@ -26,7 +26,7 @@ import torch
 from torch import Tensor
 
 from mood_cli.agents.configs import TD3BCConfig
-from mood_cli.agents.offline import Batch, Ensemble, OfflineLearner, ReplayData, make_actor, polyak
+from mood_cli.agents.offline import Batch, Ensemble, OfflineLearner, ReplayData, adam, make_actor, polyak
 from mood_cli.data.datasets import TransitionData
 
 __all__ = ["TD3BCConfig", "TD3BC", "bc_actor_loss"]
@@ -55,8 +55,8 @@ class TD3BC(OfflineLearner):
         self.actor_target = copy.deepcopy(self.policy.mu).requires_grad_(False)
         self.q = Ensemble(2, data.obs_dim + data.act_dim, 1, config.hidden).to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
-        self.opt_q = torch.optim.Adam(self.q.parameters(), lr=config.lr)
-        self.opt_pi = torch.optim.Adam(self.policy.mu.parameters(), lr=config.lr)
+        self.opt_q = adam(self.q.parameters(), config.lr)
+        self.opt_pi = adam(self.policy.mu.parameters(), config.lr)
 
     def update(self, b: Batch, gen: torch.Generator) -> dict[str, Tensor]:
         cfg = self.config

@@ -124,7 +124,8 @@ def resolve_budget(cfg: TrainPolicyConfig) -> TrainPolicyConfig:
     """``cfg`` with ``--steps N`` turned into its episodes, ``N / steps_per_episode`` (``cfg`` itself without)."""
     if cfg.steps is None:
         return cfg
-    per = cfg.steps_per_episode or next(f.default for f in fields(ALGO_CONFIGS[cfg.algo]) if f.name == "steps_per_episode")
+    per = cfg.steps_per_episode or next(f.default for f in fields(ALGO_CONFIGS[cfg.algo])
+                                        if f.name == "steps_per_episode")
     if cfg.steps < per or cfg.steps % per:
         raise MoodError(f"--steps {cfg.steps} must be a positive multiple of --steps-per-episode {per} (the "
                         "gradient steps of one episode of the x-axis)")
@@ -339,7 +340,8 @@ def _train(cfg: TrainPolicyConfig, run: StageRun, agent: Agent, train_env: Batch
         if isinstance(agent, OfflineAgent):
             done = t.start
             while done < cfg.episodes:
-                n = min(agent.config.batch_episodes, cfg.episodes - done)
+                # chunks end at every evaluation, so that one lands every eval_every episodes exactly
+                n = min(agent.config.batch_episodes, cfg.episodes - done, t.evaluate.next_eval - done)
                 stats = agent.train(n * agent.config.steps_per_episode, t.gen)
                 done += n
                 t.after_update(done, n, stats)
