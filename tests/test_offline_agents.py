@@ -152,7 +152,8 @@ def test_a_run_without_data_is_one_error_line(tmp_path):
     ({"algo": "td3bc", "steps": 15}, "--steps 15 must be a positive multiple of --steps-per-episode 10"),
     ({"algo": "td3bc", "expectile": 0.8}, "--expectile applies to --algo iql only"),
     ({"algo": "iql", "cql_weight": 1.0}, "--cql-weight applies to --algo cql only"),
-    ({"algo": "ppo", "env": "InvertedPendulum-v5", "data": None, "steps": 100}, "--steps applies to --algo optidice or"),
+    ({"algo": "ppo", "env": "InvertedPendulum-v5", "data": None, "steps": 100},
+     "--steps applies to --algo optidice or"),
 ])
 def test_bad_input_is_refused_before_anything_runs(opts, needle, tmp_path):
     cfg = TrainPolicyConfig(str(tmp_path / "p.pt"), **{"data": "d.h5", **opts})
