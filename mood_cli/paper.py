@@ -5,20 +5,26 @@ The returns are read off the paper's result figure (Sec. IV-B, Fig. 7) by eye, a
 
 from __future__ import annotations
 
-__all__ = ["SETTINGS", "METHODS", "COLORS", "PAPER", "PAPER_ENVS"]
+__all__ = ["SETTINGS", "METHODS", "PAPER_METHODS", "OFFLINE_METHODS", "COLORS", "PAPER", "PAPER_ENVS"]
 
 
 SETTINGS = ("reinforce-low", "ppo-low", "ppo-medium")
 
 
-METHODS = ("Online", "MOOD-CRL", "MOOD-RL", "MOPO", "MLP", "OptiDICE")
+#: The paper's methods, in the order of its numbers in :data:`PAPER`.
+PAPER_METHODS = ("Online", "MOOD-CRL", "MOOD-RL", "MOPO", "MLP", "OptiDICE")
+#: Every method of the grid: the paper's, then the standard offline model-free baselines the paper does not run.
+METHODS = (*PAPER_METHODS, "IQL", "TD3+BC", "CQL")
+#: The methods that learn from a data set alone: one run serves every setting of its data quality.
+OFFLINE_METHODS = ("OptiDICE", "IQL", "TD3+BC", "CQL")
 
 
 COLORS = {"Online": "tab:blue", "MOOD-CRL": "tab:red", "MOOD-RL": "tab:orange", "MOPO": "tab:brown",
-          "MLP": "tab:green", "OptiDICE": "tab:purple"}
+          "MLP": "tab:green", "OptiDICE": "tab:purple", "IQL": "tab:pink", "TD3+BC": "tab:olive", "CQL": "tab:cyan"}
 
 
-# The paper's final returns (Fig. 7), read off the figure by eye (about +-10%), for side-by-side tables.
+# The paper's final returns (Fig. 7), read off the figure by eye (about +-10%), for side-by-side tables: one per
+# method of PAPER_METHODS, then the top 10% of the data.
 PAPER = {
     ("InvertedPendulum", "reinforce-low"): (490, 420, 340, 55, 40, 215, 150),
     ("InvertedPendulum", "ppo-low"): (775, 760, 560, 510, 190, 170, 150),

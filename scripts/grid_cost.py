@@ -29,7 +29,8 @@ CONFIG = Path(__file__).resolve().parent.parent / "workflow" / "config.yaml"
 BUDGET_KEYS = {"flow": "flow_epochs", "mapper": "mapper_epochs", "mlp": "mapper_epochs", "mlp-next": "mapper_epochs",
                "mopo": "mapper_epochs",
                "reinforce": "reinforce_episodes", "ppo": "ppo_episodes", "online-reinforce": "reinforce_episodes",
-               "online-ppo": "ppo_episodes", "optidice": "optidice_episodes"}
+               "online-ppo": "ppo_episodes", "optidice": "optidice_episodes",
+               "iql": "iql_steps", "td3bc": "td3bc_steps", "cql": "cql_steps"}  # these three: gradient steps
 
 
 def preset_budgets(preset: str, config: Path = CONFIG) -> dict[str, int]:
@@ -53,6 +54,8 @@ def stage_of(cfg: dict) -> tuple[str, int | None]:
         return ("mapper" if kind == "flow" else kind), cfg["epochs"]
     if "algo" in cfg:
         algo = cfg["algo"]
+        if cfg.get("steps"):  # an offline agent budgeted in gradient steps (train-policy --steps)
+            return algo, cfg["steps"]
         return (algo if algo == "optidice" or not cfg.get("env") else f"online-{algo}"), cfg["episodes"]
     raise ValueError("not a collect, fit-flow, fit-mapper, eval-model or train-policy run")
 

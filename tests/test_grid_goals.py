@@ -14,6 +14,8 @@ Hopper,ppo-low,MOOD-CRL,280,9,3,1500,280
 Hopper,ppo-low,MOPO,290,1,3,1500,215
 Hopper,ppo-low,MLP,100,50,3,1500,55
 Hopper,ppo-low,OptiDICE,280,2,3,600,120
+Hopper,ppo-low,IQL,250,20,3,2500,
+Hopper,ppo-low,TD3+BC,310,10,3,2500,
 Hopper,ppo-medium,MOOD-CRL,300,2,3,1500,400
 """
 
@@ -24,13 +26,13 @@ def test_goals_compare_means_and_leave_missing_methods_unassessed(tmp_path, caps
     rows = grid_goals.goals(str(path))
     assert rows == [  # a tie is not "above"; a method without runs in the cell is not assessed (None)
         ("Hopper", "ppo-low", {"paper": True, "0.9x Online": True, "> MOPO": False, "> MLP": True,
-                               "> OptiDICE": False, "> MOOD-RL": None}),
+                               "> OptiDICE": False, "> MOOD-RL": None, "> IQL": True, "> TD3+BC": False}),
         ("Hopper", "ppo-medium", {"paper": False, "0.9x Online": None, "> MOPO": None, "> MLP": None,
-                                  "> OptiDICE": None, "> MOOD-RL": None})]
+                                  "> OptiDICE": None, "> MOOD-RL": None, "> IQL": None, "> TD3+BC": None})]
     grid_goals.main(str(path))
     out = capsys.readouterr().out
-    assert "| Hopper | ppo-low | yes | yes | no | yes | no | - | 3 / 5 |" in out
-    assert "| Hopper | ppo-medium | no | - | - | - | - | - | 0 / 1 |" in out
+    assert "| Hopper | ppo-low | yes | yes | no | yes | no | - | yes | no | 4 / 7 |" in out
+    assert "| Hopper | ppo-medium | no | - | - | - | - | - | - | - | 0 / 1 |" in out
     assert "paper 1/2, 0.9x Online 1/1" in out
 
 

@@ -51,21 +51,26 @@ def test_dry_run_of_the_paper_grid_over_four_envs_counts_the_jobs_per_rule(tmp_p
     out = snakemake("-n", cwd=tmp_path, config=["preset=paper"])
     assert out.returncode == 0, out.stdout + out.stderr
     # per env and replicate (3): 1 collect, 2 splits, 4 flows (crl, rl x low, medium), 8 worlds (4 kinds x 2),
-    # 12 runs in worlds (3 settings x 4 methods), 2 Online (reinforce, ppo), 2 OptiDICE
+    # 12 runs in worlds (3 settings x 4 methods), 2 Online (reinforce, ppo), 2 OptiDICE, 6 IQL, TD3+BC and CQL
     assert job_stats(out.stdout) == {"collect": 12, "split": 24, "fit_flow": 48, "fit_mapper": 96, "train_policy": 144,
-                                     "train_online": 24, "train_optidice": 24, "report": 1, "all": 1}
+                                     "train_online": 24, "train_optidice": 24, "train_offline": 72, "report": 1,
+                                     "all": 1}
     cmds = shell_commands(out.stdout)
-    assert len(cmds) == 373
+    assert len(cmds) == 445
     assert sorted(c.split(" --seed ")[1].split()[0] for c in cmds if "collect --env HalfCheetah-v5 --episodes 3000 "
                   in c) == ["0", "1", "2"]
     training = [c for c in cmds if re.search(r" (fit-flow|fit-mapper|train-policy) ", c)]
-    assert len(training) == 336 and all(" --resume " in c for c in training)
+    assert len(training) == 408 and all(" --resume " in c for c in training)
     assert sum("--epochs 2000" in c for c in training) == 48 and sum("--epochs 1000" in c for c in training) == 96
     assert sum("--algo reinforce --episodes 5000" in c for c in training) == 60
     assert sum("--algo optidice --data runs/paper/Hopper/r1/medium.h5 --episodes 3000 --alpha 0.1 --seed 1 " in c
                for c in training) == 1
+    # IQL, TD3+BC and CQL: one run per env x data split x replicate, budgeted in gradient steps
+    assert sum("--algo iql --data runs/paper/Hopper/r1/low.h5 --steps 1000000 --seed 1 --setting iql-low "
+               "--eval-every 5000 --eval-episodes 20" in c for c in training) == 1
+    assert sum(f"--algo {a} --data " in c for c in training for a in ("iql", "td3bc", "cql")) == 72
     # the preset's method options and evaluations reach every command they apply to
-    policies = [c for c in training if " train-policy " in c]
+    policies = [c for c in training if " train-policy " in c and " --steps " not in c]
     assert all("--eval-every 100 --eval-episodes 20" in c for c in policies)
     assert sum("--ood-cut terminal --ood-score tuple" in c for c in policies) == 72  # MOOD-CRL and MOOD-RL
     assert sum("--logp-quantile 0.01" in c for c in training) == 48  # the flow worlds

@@ -14,8 +14,8 @@ mood: null      # the mood command; null: the one installed beside snakemake's P
 envs: [InvertedPendulum, Hopper, Walker2d, HalfCheetah]
 settings: [reinforce-low, ppo-low, ppo-medium]   # <algorithm>-<data quality>
 # MOOD-CRL, MOOD-RL, MOPO and MLP run in every setting; Online once per algorithm (real env, no data);
-# OptiDICE once per data quality (model-free, no algorithm)
-methods: [Online, MOOD-CRL, MOOD-RL, MOPO, MLP, OptiDICE]
+# OptiDICE, IQL, TD3+BC and CQL once per data quality (model-free, no algorithm)
+methods: [Online, MOOD-CRL, MOOD-RL, MOPO, MLP, OptiDICE, IQL, TD3+BC, CQL]
 # Independent replicates: replicate R collects its own data set (`mood collect --seed R`) and splits it, fits its
 # own flows and worlds and trains its own policies, every stage with --seed R, under ROOT/ENV/rR/. A cell's
 # mean and standard error are over its replicates: data, model fits and policy training vary together.
@@ -41,6 +41,10 @@ env_specs:
 # flow_epochs: fit-flow (MOOD-CRL, MOOD-RL); mapper_epochs: fit-mapper's G, the MLP and MOPO (an upper bound:
 #   MOPO stops early); reinforce_ / ppo_episodes: train-policy's training episodes per algorithm;
 #   optidice_episodes: OptiDICE's (10 gradient steps each); evaluate_episodes: `mood evaluate`'s real episodes.
+# iql_steps, td3bc_steps, cql_steps: the gradient steps (train-policy --steps) of IQL, TD3+BC and CQL; paper: the
+#   algorithms' published 1M; fast: what one thread of a 2-core machine trains in minutes (IQL and TD3+BC about
+#   100 steps/s, CQL about 5: docs/benchmarks.md). offline_eval_every: their --eval-every, in episodes of 10
+#   gradient steps (paper: every 50,000 steps; fast: every 1,000).
 # eval_every, eval_episodes: train-policy evaluates the policy every eval_every training episodes (and at the
 #   end) on eval_episodes seeded real-env episodes; a run's final score is the mean of its last 3 evaluations.
 # eval_model_horizons, eval_model_starts: `mood eval-model --horizons` and `--starts` (the eval_model target).
@@ -66,6 +70,10 @@ presets:
     reinforce_episodes: 5000
     ppo_episodes: 3000
     optidice_episodes: 3000
+    iql_steps: 1000000
+    td3bc_steps: 1000000
+    cql_steps: 1000000
+    offline_eval_every: 5000
     evaluate_episodes: 20
     eval_every: 100
     eval_episodes: 20
@@ -90,6 +98,10 @@ presets:
     reinforce_episodes: 1000
     ppo_episodes: 1500
     optidice_episodes: 600
+    iql_steps: 25000
+    td3bc_steps: 25000
+    cql_steps: 5000
+    offline_eval_every: 100
     evaluate_episodes: 20
     eval_every: 100
     eval_episodes: 20
@@ -113,6 +125,10 @@ presets:
     reinforce_episodes: 20
     ppo_episodes: 20
     optidice_episodes: 20
+    iql_steps: 20
+    td3bc_steps: 20
+    cql_steps: 20
+    offline_eval_every: 100
     evaluate_episodes: 5
     eval_every: 100
     eval_episodes: 20

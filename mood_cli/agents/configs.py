@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["ReinforceConfig", "PPOConfig", "OptiDICEConfig", "IQLConfig", "TD3BCConfig", "CQLConfig", "ALGO_CONFIGS",
-           "OFFLINE_ALGOS"]
+__all__ = ["ReinforceConfig", "PPOConfig", "OptiDICEConfig", "ActorCriticConfig", "IQLConfig", "TD3BCConfig",
+           "CQLConfig", "ALGO_CONFIGS", "OFFLINE_ALGOS"]
 
 
 @dataclass
@@ -52,60 +52,50 @@ class OptiDICEConfig:
     batch_episodes: int = field(default=10, metadata={"help": "Episodes of gradient steps between checks."})
 
 
-STEPS_PER_EPISODE = "Gradient steps counted as one episode (the x-axis unit of metrics.csv and --eval-every)."
-BATCH_EPISODES = "Episodes of gradient steps between checks."
+@dataclass
+class ActorCriticConfig:
+    """What the offline actor-critics (IQL, TD3+BC, CQL) share; each paper sets these alike."""
+
+    lr: float = field(default=3e-4, metadata={"help": "Learning rate of every network (Adam)."})
+    tau: float = field(default=0.005, metadata={"help": "Polyak rate of the target networks."})
+    gamma: float = field(default=0.99, metadata={"help": "Discount factor gamma."})
+    hidden: tuple[int, ...] = field(default=(256, 256), metadata={"help": "Layer sizes of every network."})
+    batch_size: int = field(default=256, metadata={"help": "Transitions per gradient step."})
+    steps_per_episode: int = field(default=10, metadata={
+        "help": "Gradient steps counted as one episode (the x-axis unit of metrics.csv and --eval-every)."})
+    batch_episodes: int = field(default=10, metadata={"help": "Episodes of gradient steps between checks."})
 
 
 @dataclass
-class IQLConfig:
+class IQLConfig(ActorCriticConfig):
     """Implicit Q-Learning (Kostrikov, Nair and Levine, ICLR 2022), its MuJoCo locomotion settings."""
 
     expectile: float = field(default=0.7, metadata={"help": "Expectile tau of the value regression."})
     temperature: float = field(default=3.0, metadata={"help": "Inverse temperature beta of the advantage weights."})
     max_weight: float = field(default=100.0, metadata={"help": "Clip of the advantage weights exp(beta A)."})
-    tau: float = field(default=0.005, metadata={"help": "Polyak rate of the target networks."})
-    gamma: float = field(default=0.99, metadata={"help": "Discount factor gamma."})
-    lr: float = field(default=3e-4, metadata={"help": "Learning rate of the actor, critics and value (Adam)."})
-    hidden: tuple[int, ...] = field(default=(256, 256), metadata={"help": "Layer sizes of every network."})
-    batch_size: int = field(default=256, metadata={"help": "Transitions per gradient step."})
     return_scale: float = field(default=1000.0, metadata={
         "help": "Rewards are multiplied by this over (max - min) of the data's episode returns."})
-    steps_per_episode: int = field(default=10, metadata={"help": STEPS_PER_EPISODE})
-    batch_episodes: int = field(default=10, metadata={"help": BATCH_EPISODES})
 
 
 @dataclass
-class TD3BCConfig:
+class TD3BCConfig(ActorCriticConfig):
     """TD3+BC (Fujimoto and Gu, NeurIPS 2021), the paper's settings (all D4RL tasks)."""
 
     td3_alpha: float = field(default=2.5, metadata={"help": "alpha of lambda = alpha / mean |Q|."})
     policy_noise: float = field(default=0.2, metadata={"help": "Std of the target policy's smoothing noise."})
     noise_clip: float = field(default=0.5, metadata={"help": "Clip of the smoothing noise."})
     policy_delay: int = field(default=2, metadata={"help": "Critic steps per actor (and target) step."})
-    tau: float = field(default=0.005, metadata={"help": "Polyak rate of the target networks."})
-    gamma: float = field(default=0.99, metadata={"help": "Discount factor gamma."})
-    lr: float = field(default=3e-4, metadata={"help": "Learning rate of the actor and critics (Adam)."})
-    hidden: tuple[int, ...] = field(default=(256, 256), metadata={"help": "Layer sizes of every network."})
-    batch_size: int = field(default=256, metadata={"help": "Transitions per gradient step."})
-    steps_per_episode: int = field(default=10, metadata={"help": STEPS_PER_EPISODE})
-    batch_episodes: int = field(default=10, metadata={"help": BATCH_EPISODES})
 
 
 @dataclass
-class CQLConfig:
+class CQLConfig(ActorCriticConfig):
     """Conservative Q-Learning (Kumar et al., NeurIPS 2020), CQL(H) on SAC with a fixed min-Q weight."""
 
+    lr: float = field(default=1e-4, metadata={"help": "Policy learning rate (Adam); also the entropy weight's."})
+    critic_lr: float = field(default=3e-4, metadata={"help": "Critic learning rate (Adam)."})
     cql_weight: float = field(default=5.0, metadata={"help": "Weight alpha of the conservative (min-Q) term."})
     cql_actions: int = field(default=10, metadata={"help": "Actions sampled per source (uniform, pi(s), pi(s'))."})
     cql_temperature: float = field(default=1.0, metadata={"help": "Temperature of the logsumexp."})
-    lr: float = field(default=1e-4, metadata={"help": "Policy learning rate (Adam); also the entropy weight's."})
-    critic_lr: float = field(default=3e-4, metadata={"help": "Critic learning rate (Adam)."})
-    tau: float = field(default=0.005, metadata={"help": "Polyak rate of the target networks."})
-    gamma: float = field(default=0.99, metadata={"help": "Discount factor gamma."})
-    hidden: tuple[int, ...] = field(default=(256, 256), metadata={"help": "Layer sizes of every network."})
-    batch_size: int = field(default=256, metadata={"help": "Transitions per gradient step."})
-    steps_per_episode: int = field(default=10, metadata={"help": STEPS_PER_EPISODE})
-    batch_episodes: int = field(default=10, metadata={"help": BATCH_EPISODES})
 
 
 #: Each algorithm's hyper-parameters.

@@ -29,7 +29,7 @@ import yaml
 from mood_cli.core.artifacts import atomic_write, write_csv
 from mood_cli.core.errors import MoodError
 from mood_cli.core.stats import FINAL_EVALS, mean_se
-from mood_cli.paper import COLORS, METHODS, PAPER, PAPER_ENVS, SETTINGS
+from mood_cli.paper import COLORS, METHODS, OFFLINE_METHODS, PAPER, PAPER_ENVS, PAPER_METHODS, SETTINGS
 from mood_cli.stages.configs import ReportConfig
 
 __all__ = [
@@ -231,12 +231,12 @@ def _plot(groups: dict[str, list[dict]], top: float | None, env_id: str, path: P
 
 
 def _columns(cfg: dict) -> list[str]:
-    """The settings a run belongs to: Online serves every column of its algorithm, OptiDICE every
-    column of its data quality (neither depends on the other axis)."""
+    """The settings a run belongs to: Online serves every column of its algorithm, OptiDICE (and IQL, TD3+BC,
+    CQL) every column of its data quality (neither depends on the other axis)."""
     method, algo, setting = cfg.get("method"), cfg.get("algo"), str(cfg.get("setting") or "")
     if method == "Online":
         return [s for s in SETTINGS if s.startswith(f"{algo}-")]
-    if method == "OptiDICE":
+    if method in OFFLINE_METHODS:
         return [s for s in SETTINGS if s.endswith("-" + setting.rsplit("-", 1)[-1])]
     return [setting] if setting in SETTINGS else []
 
@@ -369,6 +369,7 @@ def _grid_table(cells: dict, envs: list[str], tops: dict, md: io.StringIO) -> li
             paper = PAPER.get((env, setting))
             line = [env, setting]
             for i, method in enumerate(METHODS):
+                published = paper[i] if paper and i < len(PAPER_METHODS) else ""  # the paper ran its own six
                 rs = cells.get((env, setting, method), [])
                 if rs:
                     m, se, n = _over_units(rs, "final")
@@ -377,11 +378,11 @@ def _grid_table(cells: dict, envs: list[str], tops: dict, md: io.StringIO) -> li
                     rows.append({"env": env, "setting": setting, "method": method, "return": m, "se": se,
                                  "last_return": last, "last_se": last_se, "replicates": replicates,
                                  "seeds": len(rs), "episodes": rs[0]["curve"][-1][0],
-                                 "paper": paper[i] if paper else ""})
+                                 "paper": published})
                     cell = f"{m:z.0f} +- {se:z.0f} ({n})"
                 else:
                     cell = "-"
-                line.append(cell + (f" [paper {paper[i]}]" if paper else ""))
+                line.append(cell + (f" [paper {published}]" if published != "" else ""))
             top = tops.get((env, setting.split("-")[1]))
             line.append(("-" if top is None else f"{top:z.0f}") + (f" [paper {paper[-1]}]" if paper else ""))
             md.write("| " + " | ".join(line) + " |\n")
