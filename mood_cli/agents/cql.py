@@ -1,15 +1,15 @@
 r"""CQL, Conservative Q-Learning (Kumar, Zhou, Tucker and Levine, NeurIPS 2020), CQL(H) on SAC.
 
 SAC (Haarnoja et al. 2018) with a tanh-Gaussian policy and twin critics, each critic's loss adding a term
-that pushes Q down at actions spread over the action space and up at the data's action (the paper's eq. (4),
-the variant with a fixed weight alpha_cql)::
+that pushes Q down at actions spread over the action space and up at the data's action (the paper's eq. (4)
+with the entropy regulariser, CQL(H), and a fixed weight alpha_cql)::
 
     L_Q(theta_i) = E_D[ (Q_i(s, a) - y)^2 ] + alpha_cql E_D[ T logsumexp_k(Q_i(s, a_k) / T - log q(a_k)) - Q_i(s, a) ]
     y            = r + gamma (1 - d) min_j Qbar_j(s', a'),   a' ~ pi(. | s')
     L_pi(phi)    = E_D[ alpha log pi(a~ | s) - min_i Q_i(s, a~) ],   a~ ~ pi(. | s)
     L(alpha)     = -E_D[ log alpha (log pi(a~ | s) + H_target) ],   H_target = -dim(A)
 
-The logsumexp runs over 3N actions per state (N = 10, the paper's Appendix F, importance-weighted):
+The logsumexp runs over 3N actions per state (N = 10, importance-weighted, as the authors' code estimates it):
 N uniform in [-1, 1]^m with density q = 2^-m, N from pi(. | s) and N from pi(. | s'), each policy action
 weighted by its own density q = pi(a_k | .). The weight alpha_cql is 5 (the paper's MuJoCo runs), the
 temperature T 1; SAC's entropy weight alpha is tuned automatically to the target entropy -dim(A); the

@@ -3,7 +3,7 @@ r"""TD3+BC (Fujimoto and Gu, "A Minimalist Approach to Offline Reinforcement Lea
 TD3 (Fujimoto et al. 2018) with a behaviour-cloning term in the actor's loss and standardised states, nothing
 else. The twin critics regress onto a clipped double-Q target at a smoothed target action, and every
 ``policy_delay``-th step the deterministic actor :math:`\pi_\phi` and the target networks move (the paper's
-eq. (3))::
+eqs. (3) and (4))::
 
     a'          = clip(pi_phibar(s') + clip(eps, -c, c), -1, 1),   eps ~ N(0, sigma^2)
     L_Q(theta)  = sum_i E_D[ (r + gamma (1 - d) min_j Qbar_j(s', a') - Q_theta_i(s, a))^2 ]
