@@ -159,3 +159,16 @@ def test_bad_input_is_refused_before_anything_runs(opts, needle, tmp_path):
     cfg = TrainPolicyConfig(str(tmp_path / "p.pt"), **{"data": "d.h5", **opts})
     with pytest.raises(MoodError, match=re.escape(needle)):
         check_train_policy(cfg)
+
+
+def test_seeds_train_one_run_per_seed_each_as_its_own_seed(ip_data, tmp_path):
+    from mood_cli.stages.train_seeds import run_train_seeds
+
+    opts = {"algo": "iql", "data": str(ip_data), "steps": 20, "eval_every": 2, "eval_episodes": 2, "hidden": (16, 16),
+            "batch_size": 32, "quiet": True, "device": "cpu"}
+    res = run_train_seeds(TrainPolicyConfig(str(tmp_path / "iql.pt"), seeds=(0, 1), **opts))
+    alone = run_train_policy(TrainPolicyConfig(str(tmp_path / "one.pt"), seed=1, **opts))
+    assert [r.output.name for r in res] == ["seed0.pt", "seed1.pt"] and res[1].final_return == alone.final_return
+    a = torch.load(tmp_path / "iql" / "seed1.pt", weights_only=True)["policy_state"]
+    b = torch.load(tmp_path / "one.pt", weights_only=True)["policy_state"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
