@@ -172,3 +172,13 @@ def test_seeds_train_one_run_per_seed_each_as_its_own_seed(ip_data, tmp_path):
     a = torch.load(tmp_path / "iql" / "seed1.pt", weights_only=True)["policy_state"]
     b = torch.load(tmp_path / "one.pt", weights_only=True)["policy_state"]
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_steps_give_any_data_only_agent_its_episodes():
+    from mood_cli.stages.train_policy import resolve_budget
+
+    cfg = TrainPolicyConfig("p.pt", algo="optidice", data="d.h5", steps=300)
+    assert resolve_budget(cfg).episodes == 30  # 10 gradient steps an episode
+    assert resolve_budget(TrainPolicyConfig("p.pt", algo="cql", data="d.h5", steps=300, steps_per_episode=5)).episodes \
+        == 60
+    assert resolve_budget(TrainPolicyConfig("p.pt", algo="iql", data="d.h5")).episodes == 5000  # --episodes' default
