@@ -114,7 +114,7 @@ def test_the_worlds_and_their_accuracy_are_targets_without_policy_runs(tmp_path)
     assert (f"eval-model MOOD-CRL={r1}/models/world-crl-medium.pt MOOD-RL={r1}/models/world-rl-medium.pt "
             f"MLP={r1}/models/world-mlp-medium.pt MLP-next={r1}/models/world-mlp-next-medium.pt "
             f"MOPO={r1}/models/world-mopo-medium.pt --data {r1}/medium-episodes.h5 --other {r1}/low-episodes.h5 "
-            f"--horizons 1,5,10,25,50 --starts 500 --seed 1 --device cpu --json {r1}/eval-medium.json "
+            f"--horizons 1,5,10,25,50 --starts 500 --seed 1 --step eager --device cpu --json {r1}/eval-medium.json "
             f"-o {r1}/eval-medium") in [c.split(" 1 ", 1)[1] for c in evals]
     fits = [c for c in shell_commands(out.stdout) if " fit-mapper " in c]
     assert sum("--kind mlp --target next" in c for c in fits) == 6 and not any("train-policy" in c

@@ -135,6 +135,10 @@ presets:
     reinforce_episodes: 1000
     ppo_episodes: 1500
     optidice_episodes: 600
+    iql_steps: 25000
+    td3bc_steps: 25000
+    cql_steps: 5000
+    offline_eval_every: 100
     evaluate_episodes: 20
     eval_every: 100
     eval_episodes: 20
