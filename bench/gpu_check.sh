@@ -6,15 +6,15 @@
 #   bash bench/gpu_check.sh [OUT_DIR]        # default OUT_DIR: ${OUT:-runs/gpu-check}
 #   DEVICE=cpu bash bench/gpu_check.sh /tmp/x  # the same stages on the CPU (checks the script without a GPU)
 #
-# Needs mood installed with a CUDA build of torch (`pip install torch` then `pip install -e .`, or
-# MOOD="python -m mood_cli"); writes OUT_DIR/stages.log, OUT_DIR/world_step_cpu.txt and
+# Needs mood installed with a CUDA build of torch (`pip install torch` then `pip install -e .`) in .venv/ or
+# the python on PATH (PYTHON=... to choose another); writes OUT_DIR/stages.log, OUT_DIR/world_step_cpu.txt and
 # OUT_DIR/world_step_cuda.txt, and prints a summary table.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-${OUT:-runs/gpu-check}}
 mkdir -p "$out"
 work=$(mktemp -d)
-PY=${PYTHON:-python}
+PY=${PYTHON:-$([ -x .venv/bin/python ] && echo .venv/bin/python || echo python)}
 MOOD=${MOOD:-$PY -m mood_cli}
 DEVICE=${DEVICE:-cuda}
 export PYTHONUNBUFFERED=1 MUJOCO_GL=${MUJOCO_GL:-egl}
@@ -36,7 +36,7 @@ stage() {  # name, then the mood command: its output goes to stages.log; a failu
 : >"$out/stages.log"
 printf '| stage (--device %s) | result | time |\n|---|---|---|\n' "$DEVICE" | tee "$out/summary.md"
 stage "collect" collect --env InvertedPendulum-v5 --episodes 60 --seed 0 -q -o "$work/data.h5"
-stage "split low / medium" split "$work/data.h5" --episodes 0:40 -o "$work/low.h5"
+stage "split low" split "$work/data.h5" --episodes 0:40 -o "$work/low.h5"
 stage "split medium" split "$work/data.h5" --episodes 40:60 -o "$work/medium.h5"
 stage "fit-flow (graph)" fit-flow "$work/low.h5" --graph graphs/inverted_pendulum.yaml --epochs 2 --device $DEVICE -q \
   -o "$work/flow.pt"

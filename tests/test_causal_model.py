@@ -158,6 +158,7 @@ def test_mlp_next_regresses_s_next_itself(ip_data, tmp_path):
 def test_an_ood_step_ends_the_episode_as_eq_8_states_or_bootstraps(flow_worlds, ip_data, cut):
     blob = load_checkpoint(flow_worlds["crl-delta"], "world")
     world = world_from_checkpoint(blob)
+    world.box = None  # the log-p cut alone: a 2-epoch world's prediction may leave its support box
     env = ModelEnv(world, blob["start_states"], threshold=float("inf"), cut=cut,
                    factor_thresholds=blob["factor_thresholds"])
     s = env.reset(8, seed=0)
