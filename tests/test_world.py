@@ -52,6 +52,7 @@ class Wild(FlowWorld):
 def test_truncation_by_log_likelihood_and_non_finite_predictions(ip_world):
     blob = load_checkpoint(ip_world, "world")
     world = world_from_checkpoint(blob)
+    world.box = None  # the log-p cut and the safety net alone (tests/test_state_box.py has the box's cut)
     starts = blob["start_states"]
 
     class Still:
