@@ -112,6 +112,7 @@ def test_eval_model_bad_inputs(setup, tmp_path):
     check(["eval-model", str(tmp_path / "missing.pt"), *base, "-o", str(out)], "", out)
     check(["eval-model", str(setup["crl"]), *base, "--horizons", "5000", "-o", str(out)], "longer than any", out)
     check(["eval-model", str(setup["crl"]), *base, "--horizons", "0", "-o", str(out)], "positive", out)
+    check(["eval-model", str(setup["crl"]), *base, "--step", "turbo", "-o", str(out)], "unknown --step", out)
     check(["eval-model", f"A={setup['crl']}", f"A={setup['mlp']}", *base, "-o", str(out)], "repeat", out)
     afile = tmp_path / "file.txt"
     afile.write_text("x")

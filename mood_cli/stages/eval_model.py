@@ -42,7 +42,7 @@ from mood_cli.core.errors import MoodError
 from mood_cli.core.fitting import resolve_device
 from mood_cli.core.stage import StageRun
 from mood_cli.data.datasets import TransitionData, load_dataset
-from mood_cli.models.steps import choose_step, point_predictor
+from mood_cli.models.steps import STEP_KINDS, choose_step, point_predictor
 from mood_cli.models.worlds import check_world, world_from_checkpoint
 from mood_cli.models.worlds.base import WorldModel
 from mood_cli.stages.configs import EvalModelConfig, parse_world_spec
@@ -135,6 +135,8 @@ def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
         raise MoodError("give at least one world checkpoint (e.g. mood eval-model world.pt --data low.h5 ...)")
     if not cfg.horizons or min(cfg.horizons) < 1 or cfg.starts < 1 or cfg.rows < 1:
         raise MoodError("--horizons, --starts and --rows must be positive integers")
+    if cfg.step not in STEP_KINDS:  # before any output: a world's own step is resolved per world below
+        raise MoodError(f"unknown --step '{cfg.step}': choose one of {', '.join(STEP_KINDS)}")
     if not cfg.diverged > 0:
         raise MoodError(f"--diverged must be a positive multiple of the spread, got {cfg.diverged}")
     specs = [parse_world_spec(w) for w in cfg.worlds]
