@@ -130,15 +130,20 @@ def next_state_spread(data: TransitionData) -> Tensor:
                            ).clamp_min(1e-6)
 
 
-def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
+def _check_options(cfg: EvalModelConfig) -> None:
+    """Refuse bad options before anything is read or written."""
     if not cfg.worlds:
         raise MoodError("give at least one world checkpoint (e.g. mood eval-model world.pt --data low.h5 ...)")
     if not cfg.horizons or min(cfg.horizons) < 1 or cfg.starts < 1 or cfg.rows < 1:
         raise MoodError("--horizons, --starts and --rows must be positive integers")
-    if cfg.step not in STEP_KINDS:  # before any output: a world's own step is resolved per world below
+    if cfg.step not in STEP_KINDS:  # a world's own step is resolved per world later
         raise MoodError(f"unknown --step '{cfg.step}': choose one of {', '.join(STEP_KINDS)}")
     if not cfg.diverged > 0:
         raise MoodError(f"--diverged must be a positive multiple of the spread, got {cfg.diverged}")
+
+
+def run_eval_model(cfg: EvalModelConfig) -> EvalModelResult:
+    _check_options(cfg)
     specs = [parse_world_spec(w) for w in cfg.worlds]
     labels = [label for label, _ in specs]
     if len(set(labels)) != len(labels):
