@@ -11,7 +11,8 @@ Each world is stepped as ``train-policy`` steps it (:func:`mood_cli.models.steps
 prediction and the step's checks), by default with the default step, ``auto``: what a user gets with no
 flags. ``--steps`` times other kinds too (a row each, ``MOOD-CRL eager``, ...; a kind that cannot step a world,
 ``fused`` for MLP or MOPO, is skipped), with the largest difference of each from the eager step's next states
-and log-likelihoods (compile time not counted).
+and log-likelihoods (compile time not counted). ``--without-box`` also times each flow world with its support box
+removed (rows ``... no box``): what the box's check costs, in the same run.
 """
 
 from __future__ import annotations
@@ -141,6 +142,8 @@ def main() -> None:
     ap.add_argument("--steps", nargs="+", default=["auto"], choices=STEP_KINDS,
                     help="step kinds to time (default: auto, the default step of train-policy and mood/World-v0)")
     ap.add_argument("--device", default="cpu", help="where the worlds step: cpu or cuda (the real env is on the CPU)")
+    ap.add_argument("--without-box", action="store_true",
+                    help="also time each world that has a support box (fit-mapper --state-box) without it")
     args = ap.parse_args()
     print(f"machine: {machine()}; worlds on {args.device}"
           + (f" ({torch.cuda.get_device_name()})" if args.device.startswith("cuda") else ""))
@@ -151,24 +154,28 @@ def main() -> None:
         real = real_env_step(env_id)
         errors: dict[str, float] = {}
         rates: dict[str, list[tuple[float, float, float]]] = {}
-        for kind, (world, starts) in worlds.items():
+        for (kind, (world, starts)), k, boxed in itertools.product(worlds.items(), args.steps, (True, False)):
             world.to(args.device)
-            for k in args.steps:
-                step = world_step(world, k, args.device)
-                if step is None:
+            box = world.box
+            if not boxed:
+                if box is None or not args.without_box:
                     continue
-                name = f"{kind} {k}" + (f" ({step.kind})" if k == "auto" else "")
+                world.box = None
+            step = world_step(world, k, args.device)
+            if step is not None:
+                name = f"{kind} {k}" + (f" ({step.kind})" if k == "auto" else "") + ("" if boxed else " no box")
                 rates[name] = [paired_rates(real, step, world, starts, b) for b in args.batches]
                 if step.kind != "eager":
                     small = [b for b in args.batches if b <= FUSED_MAX_ROWS] or args.batches
                     errors[name] = max(step_error(world, starts, step, b) for b in (max(small), max(args.batches)))
+            world.box = box
         reals = [r for row in rates.values() for _, r, _ in row]
         print(f"\n{env_id}: real env {statistics.median(reals):,.0f} steps/s (random actions, 1 env; median of "
               f"the readings paired with the models', {min(reals):,.0f}-{max(reals):,.0f}); a ratio is the "
               f"median of its {ROUNDS} pairs")
-        print(f"{'model':24s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
+        print(f"{'model':30s} " + " ".join(f"{'batch ' + str(b):>22s}" for b in args.batches))
         for kind, row in rates.items():
-            print(f"{kind:24s} " + " ".join(f"{f'{m:,.0f} ({x:6.2f}x)':>22s}" for m, _, x in row))
+            print(f"{kind:30s} " + " ".join(f"{f'{m:,.0f} ({x:6.2f}x)':>22s}" for m, _, x in row))
         for kind, err in errors.items():
             print(f"{kind}: largest |difference| from the eager step (s' and log p) {err:.1e}")
 
