@@ -79,3 +79,31 @@ def test_auto_boxes_flow_worlds_only(ip_world, ip_data, tmp_path):
     run_fit_mapper(FitMapperConfig(str(ip_data), output=str(tmp_path / "mlp.pt"), kind="mlp", epochs=1,
                                    hidden=(8,), quiet=True))
     assert load_checkpoint(tmp_path / "mlp.pt", "world")["state_box"] is None
+
+
+def test_counterfactual_answers_do_not_depend_on_the_box(ip_world, ip_data, tmp_path):
+    """The box decides where a rollout may go on; a one-step counterfactual query is answered with the same
+    weights and the same finite-prediction rule whether or not the world holds one (here a box of the data's
+    central half, which many answers leave)."""
+    import h5py
+    import numpy as np
+
+    from mood_cli.core.artifacts import save_checkpoint
+    from mood_cli.stages.counterfactual import CounterfactualConfig, run_counterfactual
+
+    blob = load_checkpoint(ip_world, "world")
+    nxt = load_dataset(ip_data).next_observations
+    lo, hi = np.quantile(nxt, 0.25, axis=0), np.quantile(nxt, 0.75, axis=0)
+    blob["state_box"] = {"margin": 0.0, "low": lo.tolist(), "high": hi.tolist()}
+    save_checkpoint(tmp_path / "half.pt", "world", blob)
+    blob["state_box"] = None
+    save_checkpoint(tmp_path / "nobox.pt", "world", blob)
+    outs = {}
+    for name in ("half", "nobox"):
+        res = run_counterfactual(CounterfactualConfig(str(tmp_path / f"{name}.pt"), str(ip_data), output=str(
+            tmp_path / f"{name}.h5"), actions="random", rows=200, truth=True))
+        with h5py.File(res.output, "r") as f:
+            outs[name] = (f["cf_next_observations"][()], res.summary["errors"])
+    assert (outs["half"][0] == outs["nobox"][0]).all() and outs["half"][1] == outs["nobox"][1]
+    box = world_from_checkpoint(load_checkpoint(tmp_path / "half.pt", "world")).box
+    assert box is not None and not box.inside(torch.as_tensor(outs["half"][0])).all()
