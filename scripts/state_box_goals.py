@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             best = min(got["baselines"].items(), key=lambda kv: kv[1]["s_mae"])
             print(f"| {env} | {rep} | {cells[0]} | {cells[1]} | {best[0]} {best[1]['s_mae']:.4g} |")
     print("\n| env | replicates | world | mean over replicates: off -> box | best baseline (mean over replicates) "
-          "| box / baseline | worst median box / off | diverged (largest) | goals met |\n|---|---|---|---|---|---|---|---|---|")
+          "| box / baseline | worst median box / off | diverged (largest) | goals met |\n"
+          "|---|---|---|---|---|---|---|---|---|")
     for env, reps in found.items():
         base = {w: statistics.mean(g["baselines"][w]["s_mae"] for g in reps.values()) for w in BASELINES
                 if all(w in g["baselines"] for g in reps.values())}
