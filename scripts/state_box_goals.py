@@ -8,7 +8,9 @@ and MOOD-RL without and with the box (mean, median over the starts, diverged sha
 MLP, MLP-next and MOPO worlds in the same replicate's ``eval-low`` run of ``ARCHIVE`` (the workflow's archived
 ``eval-low_run/result.json``; those runs predate the diverged share). Per env, the means over its replicates and
 the goals: the boxed mean at most 0.8x the best baseline's, its median at most 1.1x the unboxed one's on every
-replicate, and no diverged start.
+replicate, and no diverged start. Where ``box-sweep/mlp/eval-low.json`` exists (``scripts/state_box_baseline.sh``:
+the MLP refitted on the replicate's own data, which on another kind of CPU differs from the archived run's), the
+tables also hold the boxed flows against it, with the MLP's diverged share.
 """
 
 from __future__ import annotations
@@ -37,7 +39,14 @@ def replicate(runs: Path, archive: Path, env: str, rep: str, margin: str, horizo
     if not (off.exists() and box.exists() and base.exists()):
         return None
     o, b, a = _rows(off, horizon), _rows(box, horizon), _rows(base, horizon)
-    return {"flows": {w: (o[w], b[w]) for w in FLOWS}, "baselines": {w: a[w] for w in BASELINES if w in a}}
+    here = sweep / "mlp" / "eval-low.json"
+    return {"flows": {w: (o[w], b[w]) for w in FLOWS}, "baselines": {w: a[w] for w in BASELINES if w in a},
+            "mlp_here": _rows(here, horizon)["MLP"] if here.exists() else None}
+
+
+def _here(g: dict) -> str:
+    m = g["mlp_here"]
+    return "-" if m is None else f"{m['s_mae']:.4g} ({m['s_median']:.3g}, {m['diverged']:.1%})"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     h = args.horizon
     print(f"H = {h}, the worlds fitted on low scored on the medium episodes; margin {args.margin}\n")
     print("| env | replicate | MOOD-CRL mean: off -> box (median, diverged) | MOOD-RL mean: off -> box (median, "
-          "diverged) | best baseline mean |\n|---|---|---|---|---|")
+          "diverged) | best archived baseline mean | MLP refitted on this data (median, diverged) |\n"
+          "|---|---|---|---|---|---|")
     for env, reps in found.items():
         for rep, got in reps.items():
             cells = []
@@ -68,14 +78,16 @@ def main(argv: list[str] | None = None) -> int:
                 o, b = got["flows"][w]
                 cells.append(f"{o['s_mae']:.4g} -> **{b['s_mae']:.4g}** ({b['s_median']:.3g}, {b['diverged']:.1%})")
             best = min(got["baselines"].items(), key=lambda kv: kv[1]["s_mae"])
-            print(f"| {env} | {rep} | {cells[0]} | {cells[1]} | {best[0]} {best[1]['s_mae']:.4g} |")
-    print("\n| env | replicates | world | mean over replicates: off -> box | best baseline (mean over replicates) "
-          "| box / baseline | worst median box / off | diverged (largest) | goals met |\n"
-          "|---|---|---|---|---|---|---|---|---|")
+            print(f"| {env} | {rep} | {cells[0]} | {cells[1]} | {best[0]} {best[1]['s_mae']:.4g} | {_here(got)} |")
+    print("\n| env | replicates | world | mean over replicates: off -> box | best archived baseline (mean over "
+          "replicates) | box / baseline | worst median box / off | diverged (largest) | goals met | box / MLP "
+          "refitted (its largest diverged) |\n|---|---|---|---|---|---|---|---|---|---|")
     for env, reps in found.items():
         base = {w: statistics.mean(g["baselines"][w]["s_mae"] for g in reps.values()) for w in BASELINES
                 if all(w in g["baselines"] for g in reps.values())}
         best = min(base.items(), key=lambda kv: kv[1])
+        mine = [g["mlp_here"] for g in reps.values()]
+        here = statistics.mean(m["s_mae"] for m in mine) if all(mine) else None
         for w in FLOWS:
             off = statistics.mean(g["flows"][w][0]["s_mae"] for g in reps.values())
             box = statistics.mean(g["flows"][w][1]["s_mae"] for g in reps.values())
@@ -83,8 +95,9 @@ def main(argv: list[str] | None = None) -> int:
             div = max(g["flows"][w][1]["diverged"] for g in reps.values())
             ratio = box / best[1]
             met = (ratio <= 0.8) + (med <= 1.1) + (div == 0)
+            vs = "-" if here is None else f"{box / here:.2f}x ({max(m['diverged'] for m in mine):.1%})"
             print(f"| {env} | {len(reps)} | {w} | {off:.4g} -> **{box:.4g}** | {best[0]} {best[1]:.4g} | "
-                  f"{ratio:.2f}x | {med:.3f} | {div:.1%} | {met} of 3 |")
+                  f"{ratio:.2f}x | {med:.3f} | {div:.1%} | {met} of 3 | {vs} |")
     return 0
 
 

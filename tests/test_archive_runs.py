@@ -70,3 +70,32 @@ def test_archive_keeps_the_split_an_earlier_archive_wrote(ip_data, tmp_path, cap
     assert archive_runs.main([str(tmp_path / "low"), str(dest)]) == 2
     assert "splits.json is not valid JSON" in capsys.readouterr().err
     assert (dest / "InvertedPendulum" / "splits.json").read_text() == "{"
+
+
+def test_overlay_grid_puts_the_overlay_runs_in_place_of_the_base_ones(tmp_path):
+    """scripts/overlay_grid.sh: a rerun cell's policy runs replace the archived ones in the grid report."""
+    import csv
+    import os
+    import subprocess
+    import sys
+
+    base, over = tmp_path / "base", tmp_path / "over"
+    shutil.copytree(ROOT / "results" / "fast" / "InvertedPendulum", base / "InvertedPendulum")
+    run = "InvertedPendulum/r1/ppo-low/MOOD-CRL/seed1"
+    shutil.copytree(base / run, over / run)
+    res = json.loads((over / run / "result.json").read_text())
+    res["final_return"] = res["last_return"] = 12.5
+    (over / run / "result.json").write_text(json.dumps(res))
+    mood = f"{sys.executable} -m mood_cli --threads 1"
+    script = str(ROOT / "scripts" / "overlay_grid.sh")
+    out = subprocess.run(["bash", script, str(base), str(over), str(tmp_path / "rep")], capture_output=True,
+                         text=True, env={**os.environ, "MOOD": mood})
+    assert out.returncode == 0, out.stderr
+    assert "1 policy runs" in out.stdout
+    with open(tmp_path / "rep" / "runs.csv") as f:
+        rows = {(r["setting"], r["method"], r["replicate"]): float(r["return"]) for r in csv.DictReader(f)}
+    assert rows[("ppo-low", "MOOD-CRL", "1")] == 12.5
+    assert rows[("ppo-low", "MOOD-CRL", "0")] != 12.5 and rows[("ppo-low", "MLP", "1")] != 12.5
+    bad = subprocess.run(["bash", script, str(base), str(tmp_path / "none"), str(tmp_path / "rep2")],
+                         capture_output=True, text=True, env={**os.environ, "MOOD": mood})
+    assert bad.returncode == 2 and "is not a folder" in bad.stderr and not (tmp_path / "rep2").exists()

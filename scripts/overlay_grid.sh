@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The grid report of BASE's runs with OVERLAY's policy runs in their place: the cells a new preset reran (say
+# fast-v2's MOOD-CRL and MOOD-RL, whose worlds changed) beside the runs it reuses (every other method's, whose
+# worlds and data it shares). BASE and OVERLAY are archived experiment folders (scripts/archive_runs.py); every
+# policy run folder ENV/rR/SETTING/METHOD/seedK of OVERLAY replaces BASE's, in a temporary copy, and
+# `mood report --grid` writes OUT/results.{md,csv} and the figure; scripts/grid_goals.py scores them.
+#
+#   bash scripts/overlay_grid.sh results/fast results/fast-v2 results/fast-v2/report
+#   python scripts/grid_goals.py results/fast-v2/report/results.csv
+set -euo pipefail
+cd "$(dirname "$0")/.."
+base=$1 overlay=$2 out=$3
+MOOD=${MOOD:-.venv/bin/mood --threads 1}
+for d in "$base" "$overlay"; do
+  [ -d "$d" ] || { echo "error: $d is not a folder: pass archived experiment folders (scripts/archive_runs.py)" >&2; exit 2; }
+done
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+cp -r "$base"/. "$tmp"/
+n=0
+while IFS= read -r run; do
+  rel=${run#"$overlay"/}
+  rm -rf "${tmp:?}/$rel" && mkdir -p "$tmp/$rel" && cp -r "$run"/. "$tmp/$rel"/
+  n=$((n + 1))
+done < <(find "$overlay" -mindepth 5 -maxdepth 5 -type d -path "*/r*/*/*/seed*" -exec test -f {}/result.json \; -print | sort)
+[ "$n" -gt 0 ] || { echo "error: $overlay holds no policy run ENV/rR/SETTING/METHOD/seedK with a result.json" >&2; exit 2; }
+$MOOD report --grid "$tmp" -o "$out"
+echo "$n policy runs of $overlay in place of $base's: $out/results.md"
