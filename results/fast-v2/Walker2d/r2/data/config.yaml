@@ -1,0 +1,11 @@
+env: Walker2d-v5
+episodes: 3000
+output: runs/fast/Walker2d/r2/data.h5
+seed: 2
+lr: 0.0003
+gamma: 0.99
+batch_episodes: 16
+episodes_per_update: 16
+quiet: true
+exhaustive: false
+env_module: null
