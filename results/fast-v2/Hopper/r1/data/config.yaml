@@ -1,0 +1,11 @@
+env: Hopper-v5
+episodes: 3000
+output: runs/fast/Hopper/r1/data.h5
+seed: 1
+lr: 0.0003
+gamma: 0.99
+batch_episodes: 16
+episodes_per_update: 16
+quiet: true
+exhaustive: false
+env_module: null
