@@ -8,6 +8,7 @@
 #   bash scripts/overlay_grid.sh results/fast results/fast-v2 results/fast-v2/report
 #   python scripts/grid_goals.py results/fast-v2/report/results.csv
 set -euo pipefail
+[ $# -eq 3 ] || { echo "error: usage: bash scripts/overlay_grid.sh BASE OVERLAY OUT" >&2; exit 2; }
 cd "$(dirname "$0")/.."
 base=$1 overlay=$2 out=$3
 MOOD=${MOOD:-.venv/bin/mood --threads 1}

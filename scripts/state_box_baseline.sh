@@ -8,6 +8,7 @@
 #
 #   bash scripts/state_box_baseline.sh runs/fast "Hopper:2 Walker2d:0"
 set -euo pipefail
+[ $# -eq 2 ] || { echo "error: usage: bash scripts/state_box_baseline.sh ROOT \"ENV:R ...\"" >&2; exit 2; }
 cd "$(dirname "$0")/.."
 root=$1 pairs=$2
 SNAKEMAKE=${SNAKEMAKE:-.venv/bin/snakemake}
