@@ -86,16 +86,30 @@ def test_overlay_grid_puts_the_overlay_runs_in_place_of_the_base_ones(tmp_path):
     res = json.loads((over / run / "result.json").read_text())
     res["final_return"] = res["last_return"] = 12.5
     (over / run / "result.json").write_text(json.dumps(res))
+    added = over / "InvertedPendulum/r1/iql-low/seed1"  # a method the base lacks, one level up (no world)
+    shutil.copytree(base / "InvertedPendulum/r1/optidice-low/seed1", added)
+    cfg = (added / "config.yaml").read_text()
+    (added / "config.yaml").write_text(cfg.replace("algo: optidice", "algo: iql")
+                                       .replace("setting: optidice-low", "setting: iql-low")
+                                       .replace("method: OptiDICE", "method: IQL"))
+    res["final_return"] = res["last_return"] = 7.5
+    (added / "result.json").write_text(json.dumps(res))
     mood = f"{sys.executable} -m mood_cli --threads 1"
     script = str(ROOT / "scripts" / "overlay_grid.sh")
     out = subprocess.run(["bash", script, str(base), str(over), str(tmp_path / "rep")], capture_output=True,
                          text=True, env={**os.environ, "MOOD": mood})
     assert out.returncode == 0, out.stderr
-    assert "1 policy runs" in out.stdout
+    assert "2 policy runs" in out.stdout
     with open(tmp_path / "rep" / "runs.csv") as f:
         rows = {(r["setting"], r["method"], r["replicate"]): float(r["return"]) for r in csv.DictReader(f)}
     assert rows[("ppo-low", "MOOD-CRL", "1")] == 12.5
     assert rows[("ppo-low", "MOOD-CRL", "0")] != 12.5 and rows[("ppo-low", "MLP", "1")] != 12.5
+    assert rows[("iql-low", "IQL", "1")] == 7.5 and rows[("optidice-low", "OptiDICE", "1")] != 7.5
+    with open(tmp_path / "rep" / "results.csv") as f:
+        cells = {(r["setting"], r["method"]): r for r in csv.DictReader(f)}
+    for low in ("reinforce-low", "ppo-low"):  # a data-only agent serves every column of its data quality
+        assert cells[(low, "IQL")]["replicates"] == "1" and float(cells[(low, "IQL")]["return"]) == 7.5
+    assert ("ppo-medium", "IQL") not in cells
     bad = subprocess.run(["bash", script, str(base), str(tmp_path / "none"), str(tmp_path / "rep2")],
                          capture_output=True, text=True, env={**os.environ, "MOOD": mood})
     assert bad.returncode == 2 and "is not a folder" in bad.stderr and not (tmp_path / "rep2").exists()
