@@ -8,15 +8,20 @@ archive wrote).
 ``mood report --grid DEST`` then draws the same figure and table as on the source folder (it reads
 ``splits.json`` where the data sets are absent), so results measured on different machines or days
 can be committed, merged and reported together. Unfinished stages are skipped; an existing
-archive is updated in place (a file of the same name is replaced).
+archive is updated in place (a file of the same name is replaced). ``--only GLOB`` (repeatable) keeps the
+stages whose folder, relative to the root, matches one of the globs (``fnmatch``: ``*`` crosses ``/``); the
+splits' tops are archived all the same.
 
     python scripts/archive_runs.py runs/paper results/paper
+    python scripts/archive_runs.py runs/fast results/fast-offline --only "*/iql-*" --only "*/td3bc-*"
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 from mood_cli.core.artifacts import atomic_write, copy_file
@@ -36,8 +41,9 @@ def split_folders(src: Path) -> list[Path]:
                                                        and REPLICATE.fullmatch(r.name)))]
 
 
-def archive(src: str | Path, dest: str | Path) -> list[str]:
-    """Copy finished stages' logs and the splits' top-10% returns; returns the copied folders."""
+def archive(src: str | Path, dest: str | Path, only: list[str] | None = None) -> list[str]:
+    """Copy finished stages' logs (of the folders matching a glob of ``only``, when given) and the splits'
+    top-10% returns; returns the copied folders."""
     src, dest = Path(src), Path(dest)
     if not src.is_dir():
         raise ValueError(f"{src} is not a folder: pass the experiment root (e.g. runs/paper)")
@@ -54,6 +60,8 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
     copied = []
     for result in sorted(src.rglob("result.json")):
         folder = result.parent.relative_to(src)
+        if only and not any(fnmatchcase(folder.as_posix(), glob) for glob in only):
+            continue
         for name in LOGS:
             if (result.parent / name).is_file():
                 copy_file(result.parent / name, dest / folder / name)
@@ -66,10 +74,16 @@ def archive(src: str | Path, dest: str | Path) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 2:
-        print("usage: python scripts/archive_runs.py EXPERIMENT_ROOT ARCHIVE", file=sys.stderr)
-        return 2
-    return exit_code(lambda: print(f"archived {len(archive(*argv))} finished stages from {argv[0]} into {argv[1]}"))
+    parser = argparse.ArgumentParser(prog="python scripts/archive_runs.py", description=__doc__.split("\n")[0])
+    parser.add_argument("root", metavar="EXPERIMENT_ROOT")
+    parser.add_argument("dest", metavar="ARCHIVE")
+    parser.add_argument("--only", action="append", metavar="GLOB", help="archive only the stages matching GLOB")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # argparse printed its one usage line
+        return int(stop.code or 0)
+    return exit_code(lambda: print(f"archived {len(archive(args.root, args.dest, args.only))} finished stages "
+                                   f"from {args.root} into {args.dest}"))
 
 
 if __name__ == "__main__":

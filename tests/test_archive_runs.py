@@ -48,6 +48,13 @@ def test_archive_keeps_logs_and_split_tops_and_reports_the_same(ip_data, tmp_pat
     with pytest.raises(MoodError, match="splits.json is not valid JSON .*archive_runs.py"):
         run_grid_report(str(dest), str(tmp_path / "r3"))
 
+    only = tmp_path / "only"  # --only: the stages matching a glob, the splits' tops all the same
+    assert archive_runs.main([str(src), str(only), "--only", "*/online-*"]) == 0
+    assert archive_runs.main([str(src), str(tmp_path / "none"), "--only", "*/iql-*"]) == 0
+    assert "archived 1 finished" in capsys.readouterr().out
+    assert (only / "InvertedPendulum/online-ppo/seed0/result.json").is_file()
+    assert [p.name for p in (tmp_path / "none").rglob("*") if p.is_file()] == ["splits.json"]
+
     assert archive_runs.main([str(src), str(src / "inside")]) == 2
     assert "inside" in capsys.readouterr().err and not (src / "inside").exists()
     assert archive_runs.main([str(tmp_path / "missing"), str(dest)]) == 2
