@@ -93,7 +93,7 @@ def test_overlay_grid_puts_the_overlay_runs_in_place_of_the_base_ones(tmp_path):
     res = json.loads((over / run / "result.json").read_text())
     res["final_return"] = res["last_return"] = 12.5
     (over / run / "result.json").write_text(json.dumps(res))
-    added = over / "InvertedPendulum/r1/iql-low/seed1"  # a method the base lacks, one level up (no world)
+    added = tmp_path / "over2/InvertedPendulum/r1/iql-low/seed1"  # a second overlay: a method the base lacks
     shutil.copytree(base / "InvertedPendulum/r1/optidice-low/seed1", added)
     cfg = (added / "config.yaml").read_text()
     (added / "config.yaml").write_text(cfg.replace("algo: optidice", "algo: iql")
@@ -103,10 +103,11 @@ def test_overlay_grid_puts_the_overlay_runs_in_place_of_the_base_ones(tmp_path):
     (added / "result.json").write_text(json.dumps(res))
     mood = f"{sys.executable} -m mood_cli --threads 1"
     script = str(ROOT / "scripts" / "overlay_grid.sh")
-    out = subprocess.run(["bash", script, str(base), str(over), str(tmp_path / "rep")], capture_output=True,
+    out = subprocess.run(["bash", script, str(base), str(over), str(tmp_path / "over2"), str(tmp_path / "rep")],
+                         capture_output=True,
                          text=True, env={**os.environ, "MOOD": mood})
     assert out.returncode == 0, out.stderr
-    assert "2 policy runs" in out.stdout
+    assert out.stdout.count("1 policy runs of") == 2
     with open(tmp_path / "rep" / "runs.csv") as f:
         rows = {(r["setting"], r["method"], r["replicate"]): float(r["return"]) for r in csv.DictReader(f)}
     assert rows[("ppo-low", "MOOD-CRL", "1")] == 12.5
