@@ -80,7 +80,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--only", action="append", metavar="GLOB", help="archive only the stages matching GLOB")
     try:
         args = parser.parse_args(argv)
-    except SystemExit as stop:  # argparse printed its one usage line
+    except SystemExit as stop:  # argparse printed its usage and the error (or --help)
         return int(stop.code or 0)
     return exit_code(lambda: print(f"archived {len(archive(args.root, args.dest, args.only))} finished stages "
                                    f"from {args.root} into {args.dest}"))
