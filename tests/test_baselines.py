@@ -187,12 +187,14 @@ def _train(tmp_path, name, **kw):
     algo = kw.get("algo", "reinforce")
     model = MODEL if algo != "optidice" else []
     world = load_checkpoint(kw["world"], "world") if "world" in kw else {}
-    cuts = [f"cut_{f}" for f in ("state", "action", "transition")] if world.get("factor_thresholds") else []
+    cuts = ["cut_unusable"] if world else []  # every world's run counts its unusable predictions' cuts
+    cuts += [f"cut_{f}" for f in ("state", "action", "transition")] if world.get("factor_thresholds") else []
     assert list(rows[0]) == ["wall_s", "episodes", "real_return", "real_return_se", *model, *cuts, *STATS[algo]]
     assert [int(r["episodes"]) for r in rows] == [0, 2, 4]
     assert all(v == "nan" for k, v in rows[0].items() if k in model + STATS[algo])  # before any update
     for r in rows[1:]:
         assert all(math.isfinite(float(r[k])) for k in STATS[algo] if k != "explained_variance")
+        assert all(float(r[k]) >= 0 for k in cuts)
         if model:
             assert 0 < float(r["model_length"]) <= (25 if "world" in kw else 1000)
             assert 0 <= float(r["truncation_rate"]) <= 1 and 0 <= float(r["termination_rate"]) <= 1

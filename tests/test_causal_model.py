@@ -172,6 +172,7 @@ def test_an_ood_step_ends_the_episode_as_eq_8_states_or_bootstraps(flow_worlds, 
     else:
         assert res.truncated.all() and torch.allclose(res.reward, r) and torch.allclose(res.obs, nxt)
     assert env.cut_counts["cuts"] == 8
+    assert env.cut_counts["unusable"] == 0  # cut by log p < c alone: the predictions were finite and no box
     assert sum(env.cut_counts[k] for k in ("state", "action", "transition")) <= 3 * 8
 
 
@@ -184,7 +185,7 @@ def test_policy_metrics_split_the_cuts_by_factor_and_the_transition_score_uses_i
                                        eval_every=2, eval_episodes=1, max_steps=20, quiet=True,
                                        ood_score="transition"))
     rows = list(csv.DictReader((tmp_path / "p" / "metrics.csv").read_text().splitlines()))
-    assert {"cut_state", "cut_action", "cut_transition", "truncation_rate"} <= set(rows[0])
+    assert {"cut_unusable", "cut_state", "cut_action", "cut_transition", "truncation_rate"} <= set(rows[0])
     assert all(float(r["cut_transition"]) >= 0 for r in rows[1:])
     cfg = yaml.safe_load((tmp_path / "p" / "config.yaml").read_text())
     assert cfg["logp_threshold_used"] == pytest.approx(blob["logp_thresholds"]["transition"])

@@ -60,6 +60,8 @@ def test_fit_mapper_stores_the_box_and_every_step_cuts_outside_it(boxed_world, i
             break
     assert cut_any
     assert envs["eager"].cut_counts["cuts"] == envs["fused"].cut_counts["cuts"] > 0
+    # no log-p threshold here (c = -inf): every cut is an unusable prediction, and counted as one
+    assert all(env.cut_counts["unusable"] == env.cut_counts["cuts"] for env in envs.values())
 
 
 def test_a_bad_state_box_is_one_error(ip_data, tmp_path):

@@ -4,8 +4,9 @@ from the data alone (OptiDICE, IQL, TD3+BC, CQL).
 Every ``eval_every`` episodes the policy is run in the real env, for evaluation only,
 and a row goes to ``metrics.csv``: episodes, real return and its standard error, and,
 for the rollout algorithms, the mean model return, episode length, OOD-truncation rate and
-termination rate over the training episodes since the last row; in a flow world, the cut steps
-per episode whose factor fell below its own 1% quantile (``cut_state``: log p(s); ``cut_action``:
+termination rate over the training episodes since the last row, the cut steps per episode whose prediction
+was unusable (``cut_unusable``: outside the world's support box, non-finite or exploded); in a flow world, the
+cut steps per episode whose factor fell below its own 1% quantile (``cut_state``: log p(s); ``cut_action``:
 log p(a | s); ``cut_transition``: log p(s', r | s, a); a cut can count under several). For the agents that
 learn from the data alone (:data:`~mood_cli.agents.configs.OFFLINE_ALGOS`) one "episode" is
 ``steps_per_episode`` gradient steps (default 10), so their curves share the x-axis; ``--steps N`` gives
@@ -188,9 +189,10 @@ class Evaluator:
             if n_ep else nan,
         }
         env = self.model_env
-        if env is not None and env.factor_thresholds is not None:  # the cuts split by factor, then reset
+        if env is not None:  # the cuts of unusable predictions and, in a flow world, the cuts by factor; reset
             counts = env.cut_counts
-            means.update({f"cut_{f}": counts[f] / n_ep if n_ep else nan for f in FACTORS})
+            keys = ("unusable", *(FACTORS if env.factor_thresholds is not None else ()))
+            means.update({f"cut_{k}": counts[k] / n_ep if n_ep else nan for k in keys})
             env.reset_counts()
         return means
 

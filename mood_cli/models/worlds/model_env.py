@@ -37,7 +37,8 @@ class ModelEnv:
     reward so it cannot poison the policy gradient. ``step`` says how the world's prediction (:attr:`predict`)
     runs (:mod:`mood_cli.models.steps`: ``auto``, the default, the fastest correct one; ``eager``, ``fused``,
     ``compiled``); :attr:`step_choice` holds the kind that runs and why. ``cut_counts`` counts the
-    cut steps and, of those, the ones whose factor (``state``: log p(s); ``action``: log p(a | s); ``transition``:
+    cut steps and, of those, the ones whose prediction was unusable (outside the support box, non-finite or
+    exploded) and the ones whose factor (``state``: log p(s); ``action``: log p(a | s); ``transition``:
     log p(s', r | s, a)) fell below its own threshold in ``factor_thresholds``.
     """
 
@@ -54,7 +55,7 @@ class ModelEnv:
         self.cut, self.score = cut, score
         self.factor_thresholds = (torch.tensor([factor_thresholds[f] for f in FACTORS], device=device)
                                   if factor_thresholds else None)
-        self._counts = torch.zeros(1 + len(FACTORS), dtype=torch.long, device=device)
+        self._counts = torch.zeros(2 + len(FACTORS), dtype=torch.long, device=device)
         self.obs_dim, self.act_dim = world.obs_dim, world.act_dim
         self.action_low = torch.tensor(world.facts["action_low"], device=device)
         self.action_high = torch.tensor(world.facts["action_high"], device=device)
@@ -69,8 +70,10 @@ class ModelEnv:
 
     @property
     def cut_counts(self) -> dict[str, int]:
-        """Cut steps since the last :meth:`reset_counts`, and how many of them each factor fell below."""
-        return dict(zip(("cuts", *FACTORS), self._counts.tolist(), strict=True))
+        """Cut steps since the last :meth:`reset_counts`, how many of them were cut because the prediction was
+        unusable (``unusable``: outside the world's support box, non-finite or exploded, whatever its score),
+        and how many of them each factor fell below."""
+        return dict(zip(("cuts", "unusable", *FACTORS), self._counts.tolist(), strict=True))
 
     def reset_counts(self) -> None:
         self._counts.zero_()
@@ -94,9 +97,9 @@ class ModelEnv:
         bad = ~ok | torch.isnan(score)
         done = term & ~bad  # the env's rule or the learned one; a termination is not a cut
         ood = (bad | (score < self.threshold)) & ~done
-        self._counts[0] += ood.sum()  # counted on the device: no host sync per step
+        self._counts[:2] += torch.stack((ood, bad)).sum(1)  # counted on the device: no host sync per step
         if factors is not None and self.factor_thresholds is not None:
-            self._counts[1:] += ((factors < self.factor_thresholds) & ood[:, None]).sum(0)
+            self._counts[2:] += ((factors < self.factor_thresholds) & ood[:, None]).sum(0)
         if self.cut == "terminal":  # eq. (8): the rejected step earns nothing and the episode ends there
             keep = ~ood
             nxt = torch.where(keep[:, None], nxt, s)
