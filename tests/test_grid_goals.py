@@ -47,3 +47,22 @@ def test_a_missing_or_foreign_csv_is_one_line_and_exit_2(tmp_path):
                               capture_output=True, text=True)
         assert proc.returncode == 2 and proc.stdout == ""
         assert proc.stderr.count("\n") == 1 and says in proc.stderr and "mood report --grid" in proc.stderr
+
+
+def test_the_readme_counts_against_the_offline_agents_are_the_archived_reports():
+    """README.md's comparison with IQL, TD3+BC and CQL is what the archived report (results/fast-offline) says."""
+    import csv
+    import re
+
+    report = ROOT / "results" / "fast-offline" / "report" / "results.csv"
+    rows = grid_goals.goals(str(report))
+    assert len(rows) == 12
+    assert sum(met["> IQL"] is True for _, _, met in rows) == 3
+    assert sum(met["> TD3+BC"] is True for _, _, met in rows) == 6
+    with open(report, newline="") as f:
+        cells = {(r["env"], r["setting"], r["method"]): float(r["return"]) for r in csv.DictReader(f)}
+    above_cql = [(e, s) for e, s, m in cells if m == "CQL" and cells[(e, s, "MOOD-CRL")] > cells[(e, s, "CQL")]]
+    assert len([k for k in cells if k[2] == "CQL"]) == 12 and len(above_cql) == 7
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert re.search(r"above IQL in 3 of the 12 cells and above TD3\+BC in 6", readme)
+    assert re.search(r"CQL at 5,000 steps \(one replicate in most cells\) is below MOOD-CRL in 7", readme)
