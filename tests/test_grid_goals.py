@@ -60,9 +60,12 @@ def test_the_readme_counts_against_the_offline_agents_are_the_archived_reports()
     assert sum(met["> IQL"] is True for _, _, met in rows) == 3
     assert sum(met["> TD3+BC"] is True for _, _, met in rows) == 6
     with open(report, newline="") as f:
-        cells = {(r["env"], r["setting"], r["method"]): float(r["return"]) for r in csv.DictReader(f)}
+        table = list(csv.DictReader(f))
+    cells = {(r["env"], r["setting"], r["method"]): float(r["return"]) for r in table}
+    cql_replicates = {r["env"]: int(r["replicates"]) for r in table if r["method"] == "CQL"}
+    assert cql_replicates == {"InvertedPendulum": 3, "Hopper": 3, "Walker2d": 3, "HalfCheetah": 1}
     above_cql = [(e, s) for e, s, m in cells if m == "CQL" and cells[(e, s, "MOOD-CRL")] > cells[(e, s, "CQL")]]
     assert len([k for k in cells if k[2] == "CQL"]) == 12 and len(above_cql) == 7
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert re.search(r"above IQL in 3 of the 12 cells and above TD3\+BC in 6", readme)
-    assert re.search(r"CQL at 5,000 steps \(one replicate in most cells\) is below MOOD-CRL in 7", readme)
+    assert re.search(r"CQL at 5,000 steps \(three replicates outside HalfCheetah\) is below MOOD-CRL in 7", readme)
