@@ -1,6 +1,8 @@
 """scripts/grid_goals.py: the per-cell goal check read from `mood report --grid`'s results.csv."""
 
+import csv
 import importlib.util
+import re
 
 from .conftest import ROOT
 
@@ -51,9 +53,6 @@ def test_a_missing_or_foreign_csv_is_one_line_and_exit_2(tmp_path):
 
 def test_the_readme_counts_against_the_offline_agents_are_the_archived_reports():
     """README.md's comparison with IQL, TD3+BC and CQL is what the archived report (results/fast-offline) says."""
-    import csv
-    import re
-
     report = ROOT / "results" / "fast-offline" / "report" / "results.csv"
     rows = grid_goals.goals(str(report))
     assert len(rows) == 12
