@@ -1,16 +1,17 @@
 """Copy an experiment folder's logs, without its data sets and checkpoints, into a folder to keep.
 
 For every finished stage (a folder with ``result.json``: policy runs, flows, worlds) the text files
-``config.yaml``, ``metrics.csv``, ``result.json`` and ``log.txt`` are copied to the same relative
-path; for every split ``ENV/{low,medium}.h5`` (or a replicate's, ``ENV/rR/{low,medium}.h5``) its top-10%
-episode return goes to ``splits.json`` beside it (a split the source lacks keeps the entry an earlier
-archive wrote).
+``config.yaml``, ``metrics.csv``, ``result.json`` and ``log.txt`` are copied to the same relative path, and so
+is every policy's real-env evaluation beside its checkpoint (``seedR.eval.json``, which the workflow's
+``evaluations`` target writes with ``mood evaluate --json``); for every split ``ENV/{low,medium}.h5`` (or a
+replicate's, ``ENV/rR/{low,medium}.h5``) its top-10% episode return goes to ``splits.json`` beside it (a split
+the source lacks keeps the entry an earlier archive wrote).
 ``mood report --grid DEST`` then draws the same figure and table as on the source folder (it reads
 ``splits.json`` where the data sets are absent), so results measured on different machines or days
 can be committed, merged and reported together. Unfinished stages are skipped; an existing
 archive is updated in place (a file of the same name is replaced). ``--only GLOB`` (repeatable) keeps the
-stages whose folder, relative to the root, matches one of the globs (``fnmatch``: ``*`` crosses ``/``); the
-splits' tops are archived all the same.
+stages (and evaluations) whose folder, relative to the root, matches one of the globs (``fnmatch``: ``*``
+crosses ``/``); the splits' tops are archived all the same.
 
     python scripts/archive_runs.py runs/paper results/paper
     python scripts/archive_runs.py runs/fast results/fast-offline --only "*/iql-*" --only "*/td3bc-*"
@@ -42,8 +43,8 @@ def split_folders(src: Path) -> list[Path]:
 
 
 def archive(src: str | Path, dest: str | Path, only: list[str] | None = None) -> list[str]:
-    """Copy finished stages' logs (of the folders matching a glob of ``only``, when given) and the splits'
-    top-10% returns; returns the copied folders."""
+    """Copy finished stages' logs and the policies' evaluations (of the folders matching a glob of ``only``,
+    when given) and the splits' top-10% returns; returns the copied stage folders and evaluation files."""
     src, dest = Path(src), Path(dest)
     if not src.is_dir():
         raise ValueError(f"{src} is not a folder: pass the experiment root (e.g. runs/paper)")
@@ -57,15 +58,22 @@ def archive(src: str | Path, dest: str | Path, only: list[str] | None = None) ->
         earlier = dest / env / "splits.json"
         if kept and earlier.is_file():
             splits[env] = {**read_json_object(earlier, f"delete {earlier} and archive again"), **kept}
+    def kept(folder: Path) -> bool:
+        return not only or any(fnmatchcase(folder.relative_to(src).as_posix(), glob) for glob in only)
+
     copied = []
     for result in sorted(src.rglob("result.json")):
-        folder = result.parent.relative_to(src)
-        if only and not any(fnmatchcase(folder.as_posix(), glob) for glob in only):
+        if not kept(result.parent):
             continue
+        folder = result.parent.relative_to(src)
         for name in LOGS:
             if (result.parent / name).is_file():
                 copy_file(result.parent / name, dest / folder / name)
         copied.append(folder.as_posix())
+    for evaluation in sorted(src.rglob("*.eval.json")):
+        if kept(evaluation.parent):
+            copy_file(evaluation, dest / evaluation.relative_to(src))
+            copied.append(evaluation.relative_to(src).as_posix())
     for env, kept in splits.items():
         if kept:
             with atomic_write(dest / env / "splits.json") as tmp:
@@ -82,8 +90,13 @@ def main(argv: list[str]) -> int:
         args = parser.parse_args(argv)
     except SystemExit as stop:  # argparse printed its usage and the error (or --help)
         return int(stop.code or 0)
-    return exit_code(lambda: print(f"archived {len(archive(args.root, args.dest, args.only))} finished stages "
-                                   f"from {args.root} into {args.dest}"))
+    def run() -> None:
+        copied = archive(args.root, args.dest, args.only)
+        evaluations = sum(c.endswith(".eval.json") for c in copied)
+        print(f"archived {len(copied) - evaluations} finished stages and {evaluations} evaluations "
+              f"from {args.root} into {args.dest}")
+
+    return exit_code(run)
 
 
 if __name__ == "__main__":

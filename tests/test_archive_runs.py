@@ -8,6 +8,7 @@ import pytest
 
 from mood_cli.core.errors import MoodError
 from mood_cli.data.datasets import load_dataset
+from mood_cli.stages.evaluate import EvaluateConfig, run_evaluate
 from mood_cli.stages.report import run_grid_report
 from mood_cli.stages.split import SplitConfig, run_split
 from mood_cli.stages.train_policy import TrainPolicyConfig, run_train_policy
@@ -30,13 +31,17 @@ def test_archive_keeps_logs_and_split_tops_and_reports_the_same(ip_data, tmp_pat
                                            algo="ppo", episodes=4, batch_episodes=2, eval_every=2, eval_episodes=2,
                                            seed=seed, setting="online-ppo", quiet=True))
     (env / "online-ppo" / "seed1" / "result.json").unlink()  # a run still going: not archived
+    evaluation = env / "online-ppo" / "seed0.eval.json"  # the workflow's `evaluations` target writes these
+    run_evaluate(EvaluateConfig(str(env / "online-ppo" / "seed0.pt"), episodes=2, json=str(evaluation)))
     before = run_grid_report(str(src), str(tmp_path / "r1"))
 
     assert archive_runs.main([str(src), str(dest)]) == 0
-    assert "archived 1 finished stages" in capsys.readouterr().out
+    assert "archived 1 finished stages and 1 evaluations" in capsys.readouterr().out
     kept = sorted(p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file())
-    assert kept == ["InvertedPendulum/online-ppo/seed0/" + n for n in sorted(archive_runs.LOGS)] + [
+    assert kept == ["InvertedPendulum/online-ppo/seed0.eval.json"] + [
+        "InvertedPendulum/online-ppo/seed0/" + n for n in sorted(archive_runs.LOGS)] + [
         "InvertedPendulum/splits.json"]
+    assert (dest / "InvertedPendulum/online-ppo/seed0.eval.json").read_bytes() == evaluation.read_bytes()
     top = json.loads((dest / "InvertedPendulum" / "splits.json").read_text())["low"]["top10_return"]
     assert top == load_dataset(env / "low.h5").top_return(0.1) > 0
     after = run_grid_report(str(dest), str(tmp_path / "r2"))
@@ -51,8 +56,9 @@ def test_archive_keeps_logs_and_split_tops_and_reports_the_same(ip_data, tmp_pat
     only = tmp_path / "only"  # --only: the stages matching a glob, the splits' tops all the same
     assert archive_runs.main([str(src), str(only), "--only", "*/online-*"]) == 0
     assert archive_runs.main([str(src), str(tmp_path / "none"), "--only", "*/iql-*"]) == 0
-    assert "archived 1 finished" in capsys.readouterr().out
+    assert "archived 1 finished stages and 1 evaluations" in capsys.readouterr().out
     assert (only / "InvertedPendulum/online-ppo/seed0/result.json").is_file()
+    assert (only / "InvertedPendulum/online-ppo/seed0.eval.json").is_file()
     assert [p.name for p in (tmp_path / "none").rglob("*") if p.is_file()] == ["splits.json"]
 
     assert archive_runs.main([str(src), str(src / "inside")]) == 2

@@ -300,8 +300,9 @@ class ReportConfig:
                                                      "path": True})
     random_episodes: int = field(default=20, metadata={"help": "Episodes for the random-policy row (0: skip)."})
     grid: str | None = field(default=None, metadata={
-        "help": "Instead of RUNS: an experiment folder of examples/Makefile (or its archive of logs, `make "
-                "archive`); draws the paper's figure and table, and lists every counted run in runs.csv.",
+        "help": "Instead of RUNS: an experiment folder of workflow/Snakefile (runs/PRESET) or examples/Makefile, "
+                "or its archive of logs (scripts/archive_runs.py, the workflow's `archive` target); draws the "
+                "paper's figure and table, and lists every counted run in runs.csv.",
         "path": True})
     env_module: str | None = field(default=None, metadata=ENV_MODULE)
 
