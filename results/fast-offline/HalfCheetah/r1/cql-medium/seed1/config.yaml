@@ -1,0 +1,69 @@
+output: runs/fast/HalfCheetah/r1/cql-medium/seed1.pt
+world: null
+env: null
+data: runs/fast/HalfCheetah/r1/medium.h5
+algo: cql
+episodes: 500
+seed: 1
+seeds: null
+lr: null
+batch_episodes: null
+eval_every: 100
+eval_episodes: 20
+logp_threshold: null
+max_steps: null
+alpha: null
+device: cpu
+quiet: true
+resume: true
+setting: cql-medium
+ood_cut: null
+ood_score: null
+ood_bootstrap: null
+gamma: null
+hidden: null
+max_grad_norm: null
+critic_lr: null
+gae_lambda: null
+ppo_clip: null
+ppo_epochs: null
+minibatch_size: null
+episodes_per_update: null
+batch_size: null
+reward_scale: null
+steps_per_episode: null
+steps: 5000
+tau: null
+expectile: null
+temperature: null
+max_weight: null
+return_scale: null
+td3_alpha: null
+policy_noise: null
+noise_clip: null
+policy_delay: null
+cql_weight: null
+cql_actions: null
+cql_temperature: null
+tensorboard: false
+env_module: null
+step: auto
+compile: false
+fused: false
+method: CQL
+env_id: HalfCheetah-v5
+logp_threshold_used: null
+algo_config:
+  lr: 0.0001
+  tau: 0.005
+  gamma: 0.99
+  hidden:
+  - 256
+  - 256
+  batch_size: 256
+  steps_per_episode: 10
+  batch_episodes: 10
+  critic_lr: 0.0003
+  cql_weight: 5.0
+  cql_actions: 10
+  cql_temperature: 1.0
