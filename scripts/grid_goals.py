@@ -2,7 +2,7 @@
 
 The goals (docs/results.md): MOOD-CRL's final return at or above the paper's MOOD-CRL, at least 0.9x Online at
 the same budget, and above MOPO, MLP, OptiDICE and MOOD-RL, and above the standard offline model-free baselines
-IQL and TD3+BC (each at its own budget of gradient steps). A goal whose method has no run in a cell is "-" (not
+IQL, TD3+BC and CQL (each at its own budget of gradient steps). A goal whose method has no run in a cell is "-" (not
 assessed) rather than missed. Comparisons are of the cells' means of the runs' final scores
 (over replicates, or over policy seeds in a folder without replicates).
 
@@ -15,7 +15,7 @@ import csv
 import sys
 from collections import Counter
 
-BASELINES = ("MOPO", "MLP", "OptiDICE", "MOOD-RL", "IQL", "TD3+BC")
+BASELINES = ("MOPO", "MLP", "OptiDICE", "MOOD-RL", "IQL", "TD3+BC", "CQL")
 GOALS = ("paper", "0.9x Online", *(f"> {b}" for b in BASELINES))
 
 

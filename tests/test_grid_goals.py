@@ -28,13 +28,15 @@ def test_goals_compare_means_and_leave_missing_methods_unassessed(tmp_path, caps
     rows = grid_goals.goals(str(path))
     assert rows == [  # a tie is not "above"; a method without runs in the cell is not assessed (None)
         ("Hopper", "ppo-low", {"paper": True, "0.9x Online": True, "> MOPO": False, "> MLP": True,
-                               "> OptiDICE": False, "> MOOD-RL": None, "> IQL": True, "> TD3+BC": False}),
+                               "> OptiDICE": False, "> MOOD-RL": None, "> IQL": True, "> TD3+BC": False,
+                               "> CQL": None}),
         ("Hopper", "ppo-medium", {"paper": False, "0.9x Online": None, "> MOPO": None, "> MLP": None,
-                                  "> OptiDICE": None, "> MOOD-RL": None, "> IQL": None, "> TD3+BC": None})]
+                                  "> OptiDICE": None, "> MOOD-RL": None, "> IQL": None, "> TD3+BC": None,
+                                  "> CQL": None})]
     grid_goals.main(str(path))
     out = capsys.readouterr().out
-    assert "| Hopper | ppo-low | yes | yes | no | yes | no | - | yes | no | 4 / 7 |" in out
-    assert "| Hopper | ppo-medium | no | - | - | - | - | - | - | - | 0 / 1 |" in out
+    assert "| Hopper | ppo-low | yes | yes | no | yes | no | - | yes | no | - | 4 / 7 |" in out
+    assert "| Hopper | ppo-medium | no | - | - | - | - | - | - | - | - | 0 / 1 |" in out
     assert "paper 1/2, 0.9x Online 1/1" in out
 
 
@@ -62,9 +64,10 @@ def test_the_readme_counts_against_the_offline_agents_are_the_archived_reports()
         table = list(csv.DictReader(f))
     cells = {(r["env"], r["setting"], r["method"]): float(r["return"]) for r in table}
     cql_replicates = {r["env"]: int(r["replicates"]) for r in table if r["method"] == "CQL"}
-    assert cql_replicates == {"InvertedPendulum": 3, "Hopper": 3, "Walker2d": 3, "HalfCheetah": 1}
-    above_cql = [(e, s) for e, s, m in cells if m == "CQL" and cells[(e, s, "MOOD-CRL")] > cells[(e, s, "CQL")]]
-    assert len([k for k in cells if k[2] == "CQL"]) == 12 and len(above_cql) == 7
+    assert cql_replicates == {"InvertedPendulum": 3, "Hopper": 3, "Walker2d": 3, "HalfCheetah": 3}
+    assert len([k for k in cells if k[2] == "CQL"]) == 12 and sum(met["> CQL"] is True for _, _, met in rows) == 7
+    boxed = grid_goals.goals(str(report.parent.parent / "report-v2" / "results.csv"))
+    assert sum(met["> CQL"] is True for _, _, met in boxed) == 7
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert re.search(r"above IQL in 3 of the 12 cells and above TD3\+BC in 6", readme)
-    assert re.search(r"CQL at 5,000 steps \(three replicates outside HalfCheetah\) is below MOOD-CRL in 7", readme)
+    assert re.search(r"CQL at 5,000 steps is below MOOD-CRL in 7 of 12", readme)
