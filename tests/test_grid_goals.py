@@ -71,3 +71,23 @@ def test_the_readme_counts_against_the_offline_agents_are_the_archived_reports()
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert re.search(r"above IQL in 3 of the 12 cells and above TD3\+BC in 6", readme)
     assert re.search(r"CQL at 5,000 steps is below MOOD-CRL in 7 of 12", readme)
+
+
+def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_reports():
+    """docs/results.md's summary table: cells meeting "> IQL", "> TD3+BC" and "> CQL" per row, from the reports."""
+    archive = ROOT / "results" / "fast-offline"
+    fast = grid_goals.goals(str(archive / "report" / "results.csv"))
+    boxed = [r for r in grid_goals.goals(str(archive / "report-v2" / "results.csv")) if r[1].endswith("-low")]
+    goals = ("> IQL", "> TD3+BC", "> CQL")
+
+    def counts(rows):
+        return " | ".join(str(sum(met[g] is True for _, _, met in rows)) for g in goals)
+
+    summary = (ROOT / "docs" / "results.md").read_text().split("## Setup")[0]
+    for label, rows in (("| InvertedPendulum, reinforce-low, ppo-low and ppo-medium | fast |",
+                         [r for r in fast if r[0] == "InvertedPendulum"]),
+                        ("| Hopper, Walker2d and HalfCheetah (3 cells each) | fast |",
+                         [r for r in fast if r[0] != "InvertedPendulum"]),
+                        ("| the eight low-data cells of the four envs with the support box |", boxed)):
+        row = next(line for line in summary.splitlines() if line.startswith(label))
+        assert row.split(" | ")[-4:-1] == counts(rows).split(" | "), (label, counts(rows))
