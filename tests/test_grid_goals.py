@@ -91,3 +91,22 @@ def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_
                         ("| the eight low-data cells of the four envs with the support box |", boxed)):
         row = next(line for line in summary.splitlines() if line.startswith(label))
         assert row.split(" | ")[-4:-1] == counts(rows).split(" | "), (label, counts(rows))
+
+
+def test_the_readme_goal_counts_are_the_archived_grids(tmp_path):
+    """README.md's goal counts: the fast grid's (results/fast, reported here) and the support box's low cells."""
+    from mood_cli.stages.report import run_grid_report
+
+    def met(rows, keep):
+        kept = [v for env, setting, m in rows if keep(env, setting) for v in m.values() if v is not None]
+        return sum(kept), len(kept)
+
+    fast = grid_goals.goals(str(run_grid_report(str(ROOT / "results" / "fast"), str(tmp_path)).csv_path))
+    boxed = grid_goals.goals(str(ROOT / "results" / "fast-v2" / "report" / "results.csv"))
+    assert met(fast, lambda env, _: env == "InvertedPendulum") == (14, 18)
+    assert met(fast, lambda env, _: env != "InvertedPendulum") == (25, 54)
+    low = lambda _, setting: setting.endswith("-low")  # noqa: E731
+    assert met(fast, low) == (21, 48) and met(boxed, low) == (26, 48)
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "InvertedPendulum: MOOD-CRL meets 14 of 18 goals" in readme and "HalfCheetah: 25 of 54" in readme
+    assert "the eight low-data cells meet 26 goals of 48 (21 before)" in readme
