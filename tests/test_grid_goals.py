@@ -110,3 +110,20 @@ def test_the_readme_goal_counts_are_the_archived_grids(tmp_path):
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "InvertedPendulum: MOOD-CRL meets 14 of 18 goals" in readme and "HalfCheetah: 25 of 54" in readme
     assert "the eight low-data cells meet 26 goals of 48 (21 before)" in readme
+
+
+def test_the_readme_diverged_count_is_the_archived_box_sweep():
+    """README.md: with the support box, 23 of the 24 flow worlds have no diverged 25-step open-loop rollout."""
+    import json
+
+    sweeps = sorted((ROOT / "results" / "state-box").glob("*/r*/box-sweep/m0.1/eval-low.json"))
+    clean = []
+    for path in sweeps:
+        rows = json.loads(path.read_text())["rows"]
+        for world in ("MOOD-CRL", "MOOD-RL"):
+            (diverged,) = [r["diverged"] for r in rows if r["world"] == world and r["split"] == "other"
+                           and r["measure"] == "open_loop" and r["horizon"] == 25]
+            clean.append(diverged == 0)
+    assert (sum(clean), len(clean)) == (23, 24)
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "no diverged 25-step open-loop rollout in 23 of 24 worlds" in readme
