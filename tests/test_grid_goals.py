@@ -105,10 +105,20 @@ def test_the_readme_goal_counts_are_the_archived_grids(tmp_path):
     boxed = grid_goals.goals(str(ROOT / "results" / "fast-v2" / "report" / "results.csv"))
     assert met(fast, lambda env, _: env == "InvertedPendulum") == (14, 18)
     assert met(fast, lambda env, _: env != "InvertedPendulum") == (25, 54)
+    per_goal = {g: [m[g] for env, _, m in fast if env != "InvertedPendulum"] for g in ("paper", "0.9x Online")}
+    assert per_goal["paper"].count(True) == 4 and per_goal["0.9x Online"].count(True) == 2
+    ip = {(s, g): m[g] for env, s, m in fast if env == "InvertedPendulum" for g in m}
+    assert all(ip[(s, g)] for s in ("reinforce-low", "ppo-low", "ppo-medium")
+               for g in ("> MOPO", "> MLP", "> MOOD-RL", "0.9x Online"))
+    assert [s for s in ("reinforce-low", "ppo-low", "ppo-medium") if not ip[(s, "paper")]] == [
+        "reinforce-low", "ppo-medium"]
+    assert not ip[("reinforce-low", "> OptiDICE")] and not ip[("ppo-low", "> OptiDICE")]
     low = lambda _, setting: setting.endswith("-low")  # noqa: E731
     assert met(fast, low) == (21, 48) and met(boxed, low) == (26, 48)
     readme = " ".join((ROOT / "README.md").read_text().split())
-    assert "InvertedPendulum: MOOD-CRL meets 14 of 18 goals" in readme and "HalfCheetah: 25 of 54" in readme
+    assert "InvertedPendulum: MOOD-CRL meets 14 of 18 goals, above MOPO, the MLP and MOOD-RL and at least 0.9x " \
+        "Online in every cell, below the paper on 2 cells and OptiDICE on both low-data ones" in readme
+    assert "HalfCheetah: 25 of 54, above the paper on 4 of 9 cells, 0.9x Online on 2" in readme
     assert "the eight low-data cells meet 26 goals of 48 (21 before)" in readme
 
 
