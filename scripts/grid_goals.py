@@ -65,7 +65,7 @@ def main(path: str) -> None:
     counts = Counter(g for _, _, met in rows for g in GOALS if met[g])
     of = Counter(g for _, _, met in rows for g in GOALS if met[g] is not None)
     print("\nCells meeting each goal (of the cells that assess it): "
-          + ", ".join(f"{g} {counts[g]}/{of[g]}" for g in GOALS))
+          + ", ".join(f"{g} {counts[g]}/{of[g]}" for g in GOALS if of[g]))
 
 
 if __name__ == "__main__":

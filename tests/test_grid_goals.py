@@ -37,7 +37,7 @@ def test_goals_compare_means_and_leave_missing_methods_unassessed(tmp_path, caps
     out = capsys.readouterr().out
     assert "| Hopper | ppo-low | yes | yes | no | yes | no | - | yes | no | - | 4 / 7 |" in out
     assert "| Hopper | ppo-medium | no | - | - | - | - | - | - | - | - | 0 / 1 |" in out
-    assert "paper 1/2, 0.9x Online 1/1" in out
+    assert "paper 1/2, 0.9x Online 1/1" in out and "TD3+BC 0/1" in out and "CQL" not in out.splitlines()[-1]
 
 
 def test_a_missing_or_foreign_csv_is_one_line_and_exit_2(tmp_path):
@@ -77,7 +77,9 @@ def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_
     """docs/results.md's summary table: cells meeting "> IQL", "> TD3+BC" and "> CQL" per row, from the reports."""
     archive = ROOT / "results" / "fast-offline"
     fast = grid_goals.goals(str(archive / "report" / "results.csv"))
-    boxed = [r for r in grid_goals.goals(str(archive / "report-v2" / "results.csv")) if r[1].endswith("-low")]
+    rerun = grid_goals.goals(str(archive / "report-v2" / "results.csv"))
+    boxed = [r for r in rerun if r[1].endswith("-low")]
+    medium = [r for r in rerun if r[1] == "ppo-medium" and r[0] in ("InvertedPendulum", "Hopper")]
     goals = ("> IQL", "> TD3+BC", "> CQL")
 
     def counts(rows):
@@ -88,7 +90,8 @@ def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_
                          [r for r in fast if r[0] == "InvertedPendulum"]),
                         ("| Hopper, Walker2d and HalfCheetah (3 cells each) | fast |",
                          [r for r in fast if r[0] != "InvertedPendulum"]),
-                        ("| the eight low-data cells of the four envs with the support box |", boxed)):
+                        ("| the eight low-data cells of the four envs with the support box |", boxed),
+                        ("| InvertedPendulum and Hopper ppo-medium with the support box |", medium)):
         row = next(line for line in summary.splitlines() if line.startswith(label))
         assert row.split(" | ")[-4:-1] == counts(rows).split(" | "), (label, counts(rows))
 
