@@ -58,12 +58,13 @@ def archive(src: str | Path, dest: str | Path, only: list[str] | None = None) ->
         earlier = dest / env / "splits.json"
         if kept and earlier.is_file():
             splits[env] = {**read_json_object(earlier, f"delete {earlier} and archive again"), **kept}
-    def kept(folder: Path) -> bool:
+
+    def selected(folder: Path) -> bool:
         return not only or any(fnmatchcase(folder.relative_to(src).as_posix(), glob) for glob in only)
 
     copied = []
     for result in sorted(src.rglob("result.json")):
-        if not kept(result.parent):
+        if not selected(result.parent):
             continue
         folder = result.parent.relative_to(src)
         for name in LOGS:
@@ -71,7 +72,7 @@ def archive(src: str | Path, dest: str | Path, only: list[str] | None = None) ->
                 copy_file(result.parent / name, dest / folder / name)
         copied.append(folder.as_posix())
     for evaluation in sorted(src.rglob("*.eval.json")):
-        if kept(evaluation.parent):
+        if selected(evaluation.parent):
             copy_file(evaluation, dest / evaluation.relative_to(src))
             copied.append(evaluation.relative_to(src).as_posix())
     for env, kept in splits.items():
@@ -90,6 +91,7 @@ def main(argv: list[str]) -> int:
         args = parser.parse_args(argv)
     except SystemExit as stop:  # argparse printed its usage and the error (or --help)
         return int(stop.code or 0)
+
     def run() -> None:
         copied = archive(args.root, args.dest, args.only)
         evaluations = sum(c.endswith(".eval.json") for c in copied)

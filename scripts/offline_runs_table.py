@@ -74,10 +74,11 @@ def rows(root: str | Path, agent: str, beside: list[str], stats: list[str]) -> l
 def table(root: str | Path, agent: str, beside: list[str], stats: list[str]) -> str:
     """The Markdown table: a header naming the agent, its ``beside`` agents and ``stats``, then :func:`rows`."""
     cells = rows(root, agent, beside, stats)
-    name = agent.upper() if agent != "td3bc" else "TD3+BC"
-    names = " / ".join({"td3bc": "TD3+BC"}.get(b, b.upper()) for b in beside)
-    head = ["env", "split", "replicate", "real return at each evaluation", f"{name} final",
-            f"{names} final, same data", "wall", f"{', '.join(stats)} at the end"]
+    def label(prefix: str) -> str:  # the run prefix as the report names the agent
+        return {"td3bc": "TD3+BC", "optidice": "OptiDICE"}.get(prefix, prefix.upper())
+
+    head = ["env", "split", "replicate", "real return at each evaluation", f"{label(agent)} final",
+            f"{' / '.join(map(label, beside))} final, same data", "wall", f"{', '.join(stats)} at the end"]
     lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in cells])
 
