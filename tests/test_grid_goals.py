@@ -79,7 +79,7 @@ def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_
     fast = grid_goals.goals(str(archive / "report" / "results.csv"))
     rerun = grid_goals.goals(str(archive / "report-v2" / "results.csv"))
     boxed = [r for r in rerun if r[1].endswith("-low")]
-    medium = [r for r in rerun if r[1] == "ppo-medium" and r[0] in ("InvertedPendulum", "Hopper")]
+    medium = [r for r in rerun if r[1] == "ppo-medium" and r[0] != "HalfCheetah"]
     goals = ("> IQL", "> TD3+BC", "> CQL")
 
     def counts(rows):
@@ -91,7 +91,7 @@ def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_
                         ("| Hopper, Walker2d and HalfCheetah (3 cells each) | fast |",
                          [r for r in fast if r[0] != "InvertedPendulum"]),
                         ("| the eight low-data cells of the four envs with the support box |", boxed),
-                        ("| InvertedPendulum and Hopper ppo-medium with the support box |", medium)):
+                        ("| InvertedPendulum, Hopper and Walker2d ppo-medium with the support box |", medium)):
         row = next(line for line in summary.splitlines() if line.startswith(label))
         assert row.split(" | ")[-4:-1] == counts(rows).split(" | "), (label, counts(rows))
 
