@@ -33,9 +33,14 @@ def _run(folder: Path) -> tuple[dict, list[dict[str, str]]]:
         result = json.loads((folder / "result.json").read_text())
         with open(folder / "metrics.csv", newline="") as f:
             metrics = list(csv.DictReader(f))
-    except (OSError, ValueError) as exc:
+        missing = {"final_return", "wall_s"} - set(result) or ({"real_return"} - set(metrics[0]) if metrics else
+                                                               {"metrics.csv rows"})
+    except (OSError, ValueError, AttributeError, TypeError) as exc:
         raise ValueError(f"cannot read the run {folder} ({exc}): archive it again with "
                          "scripts/archive_runs.py") from None
+    if missing:
+        raise ValueError(f"the run {folder} has no {', '.join(sorted(missing))}: it is not a finished "
+                         "train-policy run; archive it again with scripts/archive_runs.py")
     return result, metrics
 
 
