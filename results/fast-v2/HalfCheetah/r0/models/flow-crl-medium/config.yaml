@@ -1,0 +1,25 @@
+data: runs/fast/HalfCheetah/r0/medium.h5
+output: runs/fast/HalfCheetah/r0/models/flow-crl-medium.pt
+graph: graphs/halfcheetah.yaml
+epochs: 100
+transforms: 5
+hidden:
+- 64
+- 64
+- 64
+activation: elu
+lr: 0.0001
+weight_decay: 1.0e-05
+batch_size: 1024
+noise: 0.05
+holdout: 0.1
+seed: 0
+device: cpu
+quiet: true
+eval_rows: 4096
+checkpoint_every: 50
+resume: true
+no_graph: false
+target: delta
+order: null
+min_slope: 0.001

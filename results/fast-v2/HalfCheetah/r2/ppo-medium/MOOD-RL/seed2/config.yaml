@@ -1,0 +1,71 @@
+output: runs/fast-v2/HalfCheetah/r2/ppo-medium/MOOD-RL/seed2.pt
+world: runs/fast-v2/HalfCheetah/r2/models/world-rl-medium.pt
+env: null
+data: null
+algo: ppo
+episodes: 1500
+seed: 2
+seeds: null
+lr: null
+batch_episodes: null
+eval_every: 100
+eval_episodes: 20
+logp_threshold: null
+max_steps: null
+alpha: null
+device: cpu
+quiet: true
+resume: true
+setting: ppo-medium
+ood_cut: terminal
+ood_score: tuple
+ood_bootstrap: null
+gamma: null
+hidden: null
+max_grad_norm: null
+critic_lr: null
+gae_lambda: null
+ppo_clip: null
+ppo_epochs: null
+minibatch_size: null
+episodes_per_update: null
+batch_size: null
+reward_scale: null
+steps_per_episode: null
+steps: null
+tau: null
+expectile: null
+temperature: null
+max_weight: null
+return_scale: null
+td3_alpha: null
+policy_noise: null
+noise_clip: null
+policy_delay: null
+cql_weight: null
+cql_actions: null
+cql_temperature: null
+tensorboard: false
+env_module: null
+step: auto
+compile: false
+fused: false
+method: MOOD-RL
+env_id: HalfCheetah-v5
+logp_threshold_used: -48.47499050140381
+algo_config:
+  lr: 0.0001
+  critic_lr: 0.003
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip: 0.2
+  epochs: 2
+  minibatch_size: 256
+  max_grad_norm: 0.5
+  hidden:
+  - 64
+  - 64
+  batch_episodes: 10
+  ood_bootstrap: true
+step_used: fused
+step_reason: 'auto: numba kernels up to 32 rows a call, eager torch above'
