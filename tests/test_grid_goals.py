@@ -79,7 +79,7 @@ def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_
     fast = grid_goals.goals(str(archive / "report" / "results.csv"))
     rerun = grid_goals.goals(str(archive / "report-v2" / "results.csv"))
     boxed = [r for r in rerun if r[1].endswith("-low")]
-    medium = [r for r in rerun if r[1] == "ppo-medium" and r[0] != "HalfCheetah"]
+    medium = [r for r in rerun if r[1] == "ppo-medium"]
     goals = ("> IQL", "> TD3+BC", "> CQL")
 
     def counts(rows):
@@ -91,21 +91,22 @@ def test_the_results_summary_counts_against_the_offline_agents_are_the_archived_
                         ("| Hopper, Walker2d and HalfCheetah (3 cells each) | fast |",
                          [r for r in fast if r[0] != "InvertedPendulum"]),
                         ("| the eight low-data cells of the four envs with the support box |", boxed),
-                        ("| InvertedPendulum, Hopper and Walker2d ppo-medium with the support box |", medium)):
+                        ("| the four envs' ppo-medium cells with the support box |", medium)):
         row = next(line for line in summary.splitlines() if line.startswith(label))
         assert row.split(" | ")[-4:-1] == counts(rows).split(" | "), (label, counts(rows))
 
 
 def test_the_readme_goal_counts_are_the_archived_grids(tmp_path):
-    """README.md's goal counts: the fast grid's (results/fast, reported here) and the support box's low cells."""
+    """README.md's goal counts: the fast grid's (results/fast, reported here) and the support box's (fast-v2)."""
     from mood_cli.stages.report import run_grid_report
 
     def met(rows, keep):
         kept = [v for env, setting, m in rows if keep(env, setting) for v in m.values() if v is not None]
         return sum(kept), len(kept)
 
-    fast = grid_goals.goals(str(run_grid_report(str(ROOT / "results" / "fast"), str(tmp_path)).csv_path))
-    boxed = grid_goals.goals(str(ROOT / "results" / "fast-v2" / "report" / "results.csv"))
+    fast_csv = run_grid_report(str(ROOT / "results" / "fast"), str(tmp_path)).csv_path
+    boxed_csv = ROOT / "results" / "fast-v2" / "report" / "results.csv"
+    fast, boxed = grid_goals.goals(str(fast_csv)), grid_goals.goals(str(boxed_csv))
     assert met(fast, lambda env, _: env == "InvertedPendulum") == (14, 18)
     assert met(fast, lambda env, _: env != "InvertedPendulum") == (25, 54)
     per_goal = {g: [m[g] for env, _, m in fast if env != "InvertedPendulum"] for g in ("paper", "0.9x Online")}
@@ -118,11 +119,23 @@ def test_the_readme_goal_counts_are_the_archived_grids(tmp_path):
     assert not ip[("reinforce-low", "> OptiDICE")] and not ip[("ppo-low", "> OptiDICE")]
     low = lambda _, setting: setting.endswith("-low")  # noqa: E731
     assert met(fast, low) == (21, 48) and met(boxed, low) == (26, 48)
+    medium = lambda _, setting: setting == "ppo-medium"  # noqa: E731
+    assert met(fast, medium) == (18, 24) and met(boxed, medium) == (15, 24)
+    assert met(fast, lambda *_: True) == (39, 72) and met(boxed, lambda *_: True) == (41, 72)
+
+    def mood_crl(report_csv):
+        return next(round(float(r["return"])) for r in csv.DictReader(open(report_csv))
+                    if (r["env"], r["setting"], r["method"]) == ("HalfCheetah", "ppo-medium", "MOOD-CRL"))
+
+    assert (mood_crl(fast_csv), mood_crl(boxed_csv)) == (1299, 326)
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "InvertedPendulum: MOOD-CRL meets 14 of 18 goals, above MOPO, the MLP and MOOD-RL and at least 0.9x " \
         "Online in every cell, below the paper on 2 cells and OptiDICE on both low-data ones" in readme
     assert "HalfCheetah: 25 of 54, above the paper on 4 of 9 cells, 0.9x Online on 2" in readme
-    assert "the eight low-data cells meet 26 goals of 48 (21 before)" in readme
+    assert "the twelve cells meet 41 goals of 72 (39 before): 26 of 48 in the low-data cells (21 before) and 15 " \
+        "of 24 on the medium split (18), where HalfCheetah's MOOD-CRL falls from 1299 to 326" in readme
+    results = " ".join((ROOT / "docs" / "results.md").read_text().split())
+    assert "MOOD-CRL meets 41 of the 72 goals against 39" in results
 
 
 def test_the_readme_diverged_count_is_the_archived_box_sweep():
@@ -140,3 +153,12 @@ def test_the_readme_diverged_count_is_the_archived_box_sweep():
     assert (sum(clean), len(clean)) == (23, 24)
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "no diverged 25-step open-loop rollout in 23 of 24 worlds" in readme
+
+
+def test_the_docs_grid_figures_are_the_archived_reports():
+    """docs/figures' grid figures are the archived reports' own figure.png, not an older render."""
+    figures, results = ROOT / "docs" / "figures", ROOT / "results"
+    assert (figures / "fast_v2_support_box_grid.png").read_bytes() == (
+        results / "fast-v2" / "report" / "figure.png").read_bytes()
+    assert (figures / "fast_grid_offline_baselines.png").read_bytes() == (
+        results / "fast-offline" / "report" / "figure.png").read_bytes()
