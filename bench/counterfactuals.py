@@ -229,10 +229,10 @@ def report(root: Path) -> None:
     md.write("| env | answer | rows (in support) | s' MAE in support | r MAE in support | s' MAE out of support "
              f"| r MAE out of support | s' MAE, distance < {NEAR} | s' MAE, distance >= {NEAR} | unusable |\n"
              "|---|---|---|---|---|---|---|---|---|---|\n")
-    for r in table:
-        md.write(f"| {r['env']} | {r['answer']} | {r['rows']} ({r['in_support_rows']}) | {r['s_mae_in']:.4g} | "
-                 f"{r['r_mae_in']:.4g} | {r['s_mae_out']:.4g} | {r['r_mae_out']:.4g} | {r['s_mae_near']:.4g} | "
-                 f"{r['s_mae_far']:.4g} | {r['unusable']} |\n")
+    for r in table:  # "-": no pair in that group (e.g. none out of support)
+        cells = " | ".join("-" if np.isnan(r[k]) else f"{r[k]:.4g}" for k in
+                           ("s_mae_in", "r_mae_in", "s_mae_out", "r_mae_out", "s_mae_near", "s_mae_far"))
+        md.write(f"| {r['env']} | {r['answer']} | {r['rows']} ({r['in_support_rows']}) | {cells} | {r['unusable']} |\n")
     md.write("\nGoal (in support, MOOD-CRL counterfactual s' MAE <= 0.5 x the best interventional baseline):\n\n")
     for env, (cf, b) in goal.items():
         md.write(f"- {env}: {cf:.4g} vs 0.5 x {b:.4g} = {0.5 * b:.4g}: {'met' if cf <= 0.5 * b else 'not met'} "

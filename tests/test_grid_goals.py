@@ -3,6 +3,7 @@
 import csv
 import importlib.util
 import re
+from pathlib import Path
 
 from .conftest import ROOT
 
@@ -124,7 +125,7 @@ def test_the_readme_goal_counts_are_the_archived_grids(tmp_path):
     assert met(fast, lambda *_: True) == (39, 72) and met(boxed, lambda *_: True) == (41, 72)
 
     def mood_crl(report_csv):
-        return next(round(float(r["return"])) for r in csv.DictReader(open(report_csv))
+        return next(round(float(r["return"])) for r in csv.DictReader(Path(report_csv).read_text().splitlines())
                     if (r["env"], r["setting"], r["method"]) == ("HalfCheetah", "ppo-medium", "MOOD-CRL"))
 
     assert (mood_crl(fast_csv), mood_crl(boxed_csv)) == (1299, 326)
