@@ -5,7 +5,7 @@ The returns are read off the paper's result figure (Sec. IV-B, Fig. 7) by eye, a
 
 from __future__ import annotations
 
-__all__ = ["SETTINGS", "METHODS", "PAPER_METHODS", "OFFLINE_METHODS", "COLORS", "PAPER", "PAPER_ENVS"]
+__all__ = ["SETTINGS", "METHODS", "PAPER_METHODS", "OFFLINE_METHODS", "OFFLINE_LABELS", "COLORS", "PAPER", "PAPER_ENVS"]
 
 
 SETTINGS = ("reinforce-low", "ppo-low", "ppo-medium")
@@ -17,6 +17,8 @@ PAPER_METHODS = ("Online", "MOOD-CRL", "MOOD-RL", "MOPO", "MLP", "OptiDICE")
 METHODS = (*PAPER_METHODS, "IQL", "TD3+BC", "CQL")
 #: The methods that learn from a data set alone: one run serves every setting of its data quality.
 OFFLINE_METHODS = ("OptiDICE", "IQL", "TD3+BC", "CQL")
+#: The method name of each ``train-policy --algo`` that learns from the data alone.
+OFFLINE_LABELS = {"optidice": "OptiDICE", "iql": "IQL", "td3bc": "TD3+BC", "cql": "CQL"}
 
 
 COLORS = {"Online": "tab:blue", "MOOD-CRL": "tab:red", "MOOD-RL": "tab:orange", "MOPO": "tab:brown",

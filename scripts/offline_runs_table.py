@@ -17,6 +17,8 @@ import math
 import sys
 from pathlib import Path
 
+from mood_cli.paper import OFFLINE_LABELS
+
 __all__ = ["ENV_ORDER", "fmt", "rows", "table"]
 
 #: the grid's envs in the order of docs/results.md's tables; others follow alphabetically
@@ -33,11 +35,12 @@ def _run(folder: Path) -> tuple[dict, list[dict[str, str]]]:
         result = json.loads((folder / "result.json").read_text())
         with open(folder / "metrics.csv", newline="") as f:
             metrics = list(csv.DictReader(f))
-        missing = {"final_return", "wall_s"} - set(result) or ({"real_return"} - set(metrics[0]) if metrics else
-                                                               {"metrics.csv rows"})
-    except (OSError, ValueError, AttributeError, TypeError) as exc:
+    except (OSError, ValueError) as exc:
         raise ValueError(f"cannot read the run {folder} ({exc}): archive it again with "
                          "scripts/archive_runs.py") from None
+    missing = {"final_return", "wall_s"} - (set(result) if isinstance(result, dict) else set())
+    if not missing:  # a finished run's metrics.csv has rows, each with the real return column
+        missing = {"real_return"} - set(metrics[0]) if metrics else {"metrics.csv rows"}
     if missing:
         raise ValueError(f"the run {folder} has no {', '.join(sorted(missing))}: it is not a finished "
                          "train-policy run; archive it again with scripts/archive_runs.py")
@@ -79,11 +82,9 @@ def rows(root: str | Path, agent: str, beside: list[str], stats: list[str]) -> l
 def table(root: str | Path, agent: str, beside: list[str], stats: list[str]) -> str:
     """The Markdown table: a header naming the agent, its ``beside`` agents and ``stats``, then :func:`rows`."""
     cells = rows(root, agent, beside, stats)
-    def label(prefix: str) -> str:  # the run prefix as the report names the agent
-        return {"td3bc": "TD3+BC", "optidice": "OptiDICE"}.get(prefix, prefix.upper())
-
-    head = ["env", "split", "replicate", "real return at each evaluation", f"{label(agent)} final",
-            f"{' / '.join(map(label, beside))} final, same data", "wall", f"{', '.join(stats)} at the end"]
+    beside_names = " / ".join(OFFLINE_LABELS[b] for b in beside)
+    head = ["env", "split", "replicate", "real return at each evaluation", f"{OFFLINE_LABELS[agent]} final",
+            f"{beside_names} final, same data", "wall", f"{', '.join(stats)} at the end"]
     lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in cells])
 
@@ -92,9 +93,9 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="python scripts/offline_runs_table.py",
                                      description=__doc__.split("\n")[0])
     parser.add_argument("root", metavar="ROOT", help="the grid's root or its archive, e.g. results/fast-offline")
-    parser.add_argument("--agent", default="cql", help="the agent's run prefix: cql, iql, td3bc or optidice")
-    parser.add_argument("--beside", nargs="*", default=["iql", "td3bc"], help="agents whose final scores on the "
-                        "same data set are listed beside")
+    parser.add_argument("--agent", default="cql", choices=list(OFFLINE_LABELS), help="the agent's run prefix")
+    parser.add_argument("--beside", nargs="*", default=["iql", "td3bc"], choices=list(OFFLINE_LABELS),
+                        help="agents whose final scores on the same data set are listed beside")
     parser.add_argument("--stats", nargs="*", default=["cql_term", "q_data_mean", "alpha"],
                         help="metrics.csv columns shown at the last evaluation")
     try:

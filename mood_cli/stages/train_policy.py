@@ -52,14 +52,13 @@ from mood_cli.models.steps import STEP_KINDS
 from mood_cli.models.worlds import WorldModel, world_from_checkpoint
 from mood_cli.models.worlds.flow import FACTORS
 from mood_cli.models.worlds.model_env import OOD_CUTS, OOD_SCORES, ModelEnv
+from mood_cli.paper import OFFLINE_LABELS
 from mood_cli.stages.configs import TrainPolicyConfig
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS", "setup_run",
            "finish_run", "Training", "check_train_policy", "step_kind", "resolve_budget", "OFFLINE_LABELS"]
 
 ALL_ALGOS = (*ALGOS, *OFFLINE_ALGOS)
-#: The method name of each agent that learns from the data alone.
-OFFLINE_LABELS = {"optidice": "OptiDICE", "iql": "IQL", "td3bc": "TD3+BC", "cql": "CQL"}
 #: The offline actor-critic agents, each built from the data set, the action bounds and its config.
 ACTOR_CRITICS: dict[str, type[IQL] | type[TD3BC] | type[CQL]] = {"iql": IQL, "td3bc": TD3BC, "cql": CQL}
 
