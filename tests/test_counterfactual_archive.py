@@ -23,7 +23,7 @@ def test_the_box_changes_no_counterfactual_answer():
     """The benchmark on the same worlds with and without the support box: byte-identical tables."""
     boxed, unboxed = ARCHIVE / "counterfactuals.csv", ARCHIVE / "counterfactuals-unboxed.csv"
     assert boxed.read_bytes() == unboxed.read_bytes()
-    assert len(goal_ratios()) >= 3
+    assert len(goal_ratios()) == 4
 
 
 def test_the_docs_rerun_ratios_are_the_archived_run():
