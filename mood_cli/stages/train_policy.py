@@ -56,7 +56,7 @@ from mood_cli.paper import OFFLINE_LABELS
 from mood_cli.stages.configs import TrainPolicyConfig
 
 __all__ = ["TrainPolicyConfig", "TrainPolicyResult", "run_train_policy", "method_label", "ALL_ALGOS", "setup_run",
-           "finish_run", "Training", "check_train_policy", "step_kind", "resolve_budget", "OFFLINE_LABELS"]
+           "finish_run", "Training", "check_train_policy", "step_kind", "resolve_budget"]
 
 ALL_ALGOS = (*ALGOS, *OFFLINE_ALGOS)
 #: The offline actor-critic agents, each built from the data set, the action bounds and its config.
